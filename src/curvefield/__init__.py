@@ -1,0 +1,35 @@
+"""curvefield: constructive time-varying vector fields for robot navigation.
+
+An implementation of Rezende, Goncalves and Pimenta, "Constructive Time-Varying Vector
+Fields for Robot Navigation", IEEE T-RO 2022: given a curve ``r(s, t)``, a velocity
+command ``Psi(x, t)`` of constant norm ``v_r`` that converges to the curve and follows it.
+"""
+
+from . import analysis, curves, gains
+from .curves import Curve, ParametricCurve, SampledCurve
+from .errors import AssumptionError, CurveEvaluationError, DegenerateCurveError
+from .field import FieldSample, VectorField
+from .gains import ArctanGain, CustomGain, Gain, RationalGain
+from .projection import Projection, closest_point
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "VectorField",
+    "FieldSample",
+    "ParametricCurve",
+    "SampledCurve",
+    "Curve",
+    "closest_point",
+    "Projection",
+    "Gain",
+    "ArctanGain",
+    "RationalGain",
+    "CustomGain",
+    "AssumptionError",
+    "CurveEvaluationError",
+    "DegenerateCurveError",
+    "analysis",
+    "curves",
+    "gains",
+]

@@ -1,0 +1,116 @@
+"""Input checks shared by the whole package: one place that converts and validates.
+
+Each function returns the converted value or raises an exception whose message names
+the argument, what was expected and what was given (shape, finiteness, range).
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Iterable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "as_points",
+    "as_time",
+    "as_positive",
+    "as_nonnegative",
+    "as_int",
+    "as_choice",
+    "as_finite_array",
+]
+
+
+def _describe(a: np.ndarray) -> str:
+    return f"an array of shape {a.shape} and dtype {a.dtype}"
+
+
+def as_finite_array(value, name: str, *, ndim_min: int = 0) -> np.ndarray:
+    """Convert ``value`` to a finite float64 array (a new array, never a view of the input)."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be numeric, got a {type(value).__name__}")
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}: {exc}") from None
+    if a.ndim < ndim_min:
+        raise ValueError(f"{name} must have at least {ndim_min} dimension(s), got {_describe(a)}")
+    if not np.all(np.isfinite(a)):
+        bad = int(np.size(a) - np.count_nonzero(np.isfinite(a)))
+        raise ValueError(f"{name} must be finite, got {bad} non-finite value(s) in {_describe(a)}")
+    return a
+
+
+def as_points(value, n: int, name: str = "x") -> np.ndarray:
+    """Points of dimension ``n`` on the last axis: shape ``(..., n)``, finite float64."""
+    a = as_finite_array(value, name, ndim_min=1)
+    if a.shape[-1] != n:
+        raise ValueError(
+            f"{name} must have shape (..., {n}) to match the curve's dimension {n}, got shape {a.shape}"
+        )
+    return a
+
+
+def as_time(value, name: str = "t") -> float:
+    """A finite real scalar time."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.ndarray)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim != 0:
+        raise ValueError(f"{name} must be a scalar, got an array of shape {a.shape}")
+    v = float(a)
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def as_positive(value, name: str) -> float:
+    """A finite real scalar > 0."""
+    v = as_time(value, name)
+    if not v > 0.0:
+        raise ValueError(f"{name} must be > 0, got {v}")
+    return v
+
+
+def as_nonnegative(value, name: str) -> float:
+    """A finite real scalar >= 0."""
+    v = as_time(value, name)
+    if v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {v}")
+    return v
+
+
+def as_int(value, name: str, *, minimum: int) -> int:
+    """An integer >= ``minimum`` (bools are rejected)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__}")
+    v = int(value)
+    if v < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {v}")
+    return v
+
+
+def as_choice(value, name: str, options: Sequence[str]) -> str:
+    """One of the strings in ``options``; the error lists the valid ones."""
+    if not isinstance(value, str) or value not in options:
+        valid = ", ".join(repr(o) for o in options)
+        raise ValueError(f"{name} must be one of {valid}; got {value!r}")
+    return value
+
+
+def as_periods(value, n: int, name: str = "periods") -> tuple[float | None, ...] | None:
+    """Torus periods: ``None`` or a length-``n`` sequence of positive floats or ``None``."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+        raise TypeError(f"{name} must be None or a sequence of {n} positive numbers or None")
+    items = list(value)
+    if len(items) != n:
+        raise ValueError(f"{name} must have one entry per coordinate ({n}), got {len(items)}")
+    out: list[float | None] = []
+    for i, p in enumerate(items):
+        out.append(None if p is None else as_positive(p, f"{name}[{i}]"))
+    if all(p is None for p in out):
+        return None
+    return tuple(out)

@@ -1,0 +1,213 @@
+"""Curves given by a formula ``r(s, t)`` (Sec. II)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .._validate import as_finite_array, as_int, as_periods
+from ..errors import CurveEvaluationError, DegenerateCurveError
+from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, wrap_difference
+
+__all__ = ["ParametricCurve"]
+
+# Times at which r is probed to decide whether it depends on t (see ``static``).
+_PROBE_TIMES = (0.0, 1.0, -7.25, 123.456)
+
+
+class ParametricCurve(Curve):
+    """A curve ``r(s, t)`` given by the user's function, in any dimension ``n >= 2``.
+
+    The parametrization need not be arc length: the tangent is normalized (Def. 3), and
+    the field depends on the parametrization only through its direction.
+
+    Parameters
+    ----------
+    r : callable
+        ``r(s, t)``, vectorized in ``s``: an array ``s`` of shape ``(m,)`` gives ``(m, n)``.
+    s_range : (float, float)
+        Parameter interval ``(s0, s1)``, ``s0 < s1``.
+    closed : bool
+        Closed curve: ``r(s1, t) == r(s0, t)`` (up to a torus period), ``s`` wraps.
+        Open curve: bounded, with endpoints ``r(s0)`` and ``r(s1)``.
+    dr_ds, d2r_ds2, dr_dt : callable, optional
+        Analytic derivatives with the signature of ``r``. When omitted they are taken by
+        central differences: step ``cbrt(eps) (s1 - s0)`` for ``dr/ds``,
+        ``eps^(1/4) (s1 - s0)`` for ``d2r/ds2``, ``cbrt(eps) max(1, |t|)`` for ``dr/dt``,
+        which gives about 1e-10 relative accuracy for smooth curves. The function must
+        then be defined slightly outside ``s_range`` (most formulas are).
+    periods : sequence, optional
+        Torus periods ``(T_1, ..., T_n)``, ``None`` for a coordinate that does not wrap
+        (Appendix). A closed curve on the torus may end at ``r(s0) + k T``.
+    samples : int
+        Number of samples of the coarse global stage of the closest-point search
+        (Sec. VI-A). It must resolve the curve's features: two parts of the curve
+        closer than a few sample spacings to each other are told apart only if the
+        samples see the gap.
+    static : bool, optional
+        Whether ``r`` ignores ``t``. By default it is detected by comparing ``r`` at a
+        few times (a function that ignores ``t`` returns identical arrays).
+
+    Raises
+    ------
+    CurveEvaluationError
+        If ``r`` (or a derivative) returns the wrong shape or non-finite values.
+    DegenerateCurveError
+        If the curve has zero length, or ``closed=True`` but its ends do not meet.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = ParametricCurve(lambda s, t: np.stack([np.cos(s), np.sin(s)], axis=-1),
+    ...                     s_range=(0.0, 2 * np.pi))
+    >>> c.dim, c.closed, c.is_static
+    (2, True, True)
+    >>> c.evaluate(np.zeros((4, 5))).shape
+    (4, 5, 2)
+    """
+
+    def __init__(
+        self,
+        r: Callable,
+        s_range=(0.0, 2.0 * np.pi),
+        closed: bool = True,
+        dr_ds: Callable | None = None,
+        dr_dt: Callable | None = None,
+        periods=None,
+        *,
+        d2r_ds2: Callable | None = None,
+        samples: int = 1024,
+        static: bool | None = None,
+    ):
+        for name, f in (("r", r), ("dr_ds", dr_ds), ("dr_dt", dr_dt), ("d2r_ds2", d2r_ds2)):
+            if f is not None and not callable(f):
+                raise TypeError(f"{name} must be callable r(s, t), got {type(f).__name__}")
+        if r is None:
+            raise TypeError("r must be callable r(s, t), got None")
+        rng = as_finite_array(s_range, "s_range")
+        if rng.shape != (2,) or not rng[0] < rng[1]:
+            raise ValueError(f"s_range must be (s0, s1) with s0 < s1, got {s_range!r}")
+        self.s_range = (float(rng[0]), float(rng[1]))
+        self.closed = bool(closed)
+        self.samples = as_int(samples, "samples", minimum=8)
+        self._f, self._f_s, self._f_t, self._f_ss = r, dr_ds, dr_dt, d2r_ds2
+
+        grid = self._grid()
+        probe = np.asarray(r(grid, 0.0))
+        if probe.ndim != 2 or probe.shape[0] != grid.shape[0] or probe.shape[1] < 2:
+            raise CurveEvaluationError(
+                f"r must map s of shape ({grid.shape[0]},) to (m, n) with n >= 2, "
+                f"got shape {probe.shape}"
+            )
+        self.dim = int(probe.shape[1])
+        self.periods = as_periods(periods, self.dim)
+        probe = self._check(probe, grid, 0.0, "r")
+
+        if static is None:
+            static = all(
+                np.array_equal(self._check(np.asarray(r(grid, t)), grid, t, "r"), probe)
+                for t in _PROBE_TIMES[1:]
+            )
+        self.is_static = bool(static)
+
+        chords = np.linalg.norm(self.difference(probe[1:], probe[:-1]), axis=-1)
+        scale = float(np.max(np.ptp(probe, axis=0)))
+        if not np.max(chords) > 0.0:
+            raise DegenerateCurveError("r describes a curve of zero length: all samples coincide")
+        if self.closed:
+            gap = float(np.linalg.norm(wrap_difference(self._f_eval(np.array([self.s_range[1]]), 0.0)
+                                                       - probe[:1], self.periods)))
+            if gap > 1e-6 * max(scale, float(np.max(chords))):
+                raise DegenerateCurveError(
+                    f"closed=True but the curve does not close: |r(s1) - r(s0)| = {gap:.3g} "
+                    "(modulo the torus periods); pass closed=False for an open curve"
+                )
+        self._static_coarse = (grid, probe) if self.is_static else None
+
+    # ----- evaluation with checks on the user's output -----
+    def _grid(self) -> np.ndarray:
+        s0, s1 = self.s_range
+        if self.closed:
+            return s0 + (s1 - s0) * np.arange(self.samples) / self.samples
+        return np.linspace(s0, s1, self.samples)
+
+    def _check(self, out: np.ndarray, s: np.ndarray, t: float, name: str) -> np.ndarray:
+        out = np.asarray(out, dtype=np.float64)
+        expected = (s.shape[0], getattr(self, "dim", out.shape[-1] if out.ndim else 0))
+        if out.shape != expected:
+            raise CurveEvaluationError(
+                f"{name}(s, t) must return shape {expected} for s of shape {s.shape}, got {out.shape}"
+            )
+        if not np.all(np.isfinite(out)):
+            k = int(np.flatnonzero(~np.all(np.isfinite(out), axis=-1))[0])
+            raise CurveEvaluationError(
+                f"{name}(s, t) returned a non-finite value at s = {s[k]!r}, t = {t!r}"
+            )
+        return out
+
+    def _f_eval(self, s: np.ndarray, t: float) -> np.ndarray:
+        return self._check(self._f(s, t), s, t, "r")
+
+    def _r(self, s, t):
+        return self._f_eval(s, t)
+
+    def _r_ds(self, s, t):
+        p = self._f_eval(s, t)
+        if self._f_s is not None:
+            return p, self._check(self._f_s(s, t), s, t, "dr_ds")
+        h = FD_STEP_FIRST * self.length_s
+        both = self._f_eval(np.concatenate([s + h, s - h]), t)
+        m = s.shape[0]
+        return p, (both[:m] - both[m:]) / (2.0 * h)
+
+    def _r_ds_dss(self, s, t):
+        p, d = self._r_ds(s, t)
+        if self._f_ss is not None:
+            return p, d, self._check(self._f_ss(s, t), s, t, "d2r_ds2")
+        h = FD_STEP_SECOND * self.length_s
+        if self._f_s is not None:
+            both = self._check(self._f_s(np.concatenate([s + h, s - h]), t), np.concatenate([s, s]), t, "dr_ds")
+            m = s.shape[0]
+            return p, d, (both[:m] - both[m:]) / (2.0 * h)
+        both = self._f_eval(np.concatenate([s + h, s - h]), t)
+        m = s.shape[0]
+        return p, d, (both[:m] - 2.0 * p + both[m:]) / (h * h)
+
+    def _time_step(self, t: float) -> float:
+        return FD_STEP_FIRST * max(1.0, abs(t))
+
+    def _r_dt(self, s, t):
+        if self.is_static:
+            return np.zeros((s.shape[0], self.dim))
+        if self._f_t is not None:
+            return self._check(self._f_t(s, t), s, t, "dr_dt")
+        k = self._time_step(t)
+        return (self._f_eval(s, t + k) - self._f_eval(s, t - k)) / (2.0 * k)
+
+    def _r_dst(self, s, t):
+        if self.is_static:
+            return np.zeros((s.shape[0], self.dim))
+        h = FD_STEP_SECOND * self.length_s
+        if self._f_t is not None:
+            ss = np.concatenate([s + h, s - h])
+            both = self._check(self._f_t(ss, t), ss, t, "dr_dt")
+            m = s.shape[0]
+            return (both[:m] - both[m:]) / (2.0 * h)
+        k = FD_STEP_SECOND * max(1.0, abs(t))
+        m = s.shape[0]
+        ss = np.concatenate([s + h, s - h])
+        plus = self._f_eval(ss, t + k)
+        minus = self._f_eval(ss, t - k)
+        return ((plus[:m] - plus[m:]) - (minus[:m] - minus[m:])) / (4.0 * h * k)
+
+    def _coarse(self, t):
+        if self._static_coarse is not None:
+            return self._static_coarse
+        grid = self._grid()
+        return grid, self._f_eval(grid, t)
+
+    def __repr__(self) -> str:
+        kind = "closed" if self.closed else "open"
+        motion = "static" if self.is_static else "time-varying"
+        return f"ParametricCurve(n={self.dim}, {kind}, {motion}, s_range={self.s_range})"

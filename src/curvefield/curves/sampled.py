@@ -1,0 +1,229 @@
+"""Curves given by a sequence of points: static arrays or a function of time (Sec. VI-A).
+
+The points are joined by a cubic spline in the normalized chord-length parameter
+``s in [0, 1]`` (periodic for closed curves), so the distance *and* the tangent are
+continuous along the curve; the closest point is then refined on the spline, not
+snapped to the nearest sample.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Callable
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .._validate import as_finite_array, as_int, as_periods
+from ..errors import CurveEvaluationError, DegenerateCurveError
+from .base import Curve, wrap_difference
+
+__all__ = ["SampledCurve"]
+
+
+class _Spline:
+    """A piecewise cubic ``r(u)``, ``u in [0, 1]``, through the given points.
+
+    For a closed curve on a torus the points may wind: ``r(1) = r(0) + offset`` with
+    ``offset`` a multiple of the periods, and ``r(u + j) = r(u) + j offset``.
+    """
+
+    def __init__(self, points: np.ndarray, closed: bool, periods, name: str):
+        steps = wrap_difference(points[1:] - points[:-1], periods)
+        if closed:
+            steps = np.vstack([steps, wrap_difference(points[:1] - points[-1:], periods)])
+        chords = np.linalg.norm(steps, axis=-1)
+        scale = float(np.max(np.ptp(points, axis=0))) if points.shape[0] > 1 else 0.0
+        if not scale > 0.0:
+            raise DegenerateCurveError(f"{name} describe a curve of zero length: all points coincide")
+        tiny = 1e-12 * scale
+        if np.any(chords <= tiny):
+            k = int(np.flatnonzero(chords <= tiny)[0])
+            k1 = (k + 1) % points.shape[0]
+            raise DegenerateCurveError(
+                f"{name} has repeated consecutive points: {name}[{k}] and {name}[{k1}] coincide "
+                f"({points[k].tolist()}); remove duplicates"
+            )
+        nodes = np.vstack([points[:1], points[:1] + np.cumsum(steps, axis=0)])
+        u = np.concatenate([[0.0], np.cumsum(chords)]) / np.sum(chords)
+        self.offset = np.zeros(points.shape[1])
+        if closed:
+            self.offset = nodes[-1] - nodes[0]
+            spline = CubicSpline(u, nodes - np.outer(u, self.offset), bc_type="periodic")
+        else:
+            spline = CubicSpline(u, nodes, bc_type="not-a-knot" if points.shape[0] > 3 else "natural")
+        self.closed = closed
+        self.knots = spline.x
+        self.coef = np.ascontiguousarray(spline.c)  # (4, k, n), highest power first
+        self.nodes = nodes
+
+    def evaluate(self, s: np.ndarray, order: int):
+        """``r`` and its ``s``-derivatives up to ``order`` (0, 1 or 2) at ``s (m,)``."""
+        if self.closed:
+            turns = np.floor(s)
+            u = s - turns
+        else:
+            turns = None
+            u = s
+        i = np.clip(np.searchsorted(self.knots, u, side="right") - 1, 0, self.knots.shape[0] - 2)
+        dx = (u - self.knots[i])[:, None]
+        c0, c1, c2, c3 = self.coef[0, i], self.coef[1, i], self.coef[2, i], self.coef[3, i]
+        r = ((c0 * dx + c1) * dx + c2) * dx + c3
+        if self.closed:
+            r = r + (u + turns)[:, None] * self.offset
+        out = [r]
+        if order >= 1:
+            out.append((3.0 * c0 * dx + 2.0 * c1) * dx + c2 + self.offset)
+        if order >= 2:
+            out.append(6.0 * c0 * dx + 2.0 * c1)
+        return out
+
+
+class SampledCurve(Curve):
+    """A curve through a sequence of points, static or moving (Sec. VI-A).
+
+    Parameters
+    ----------
+    points : array_like (m, n) or callable
+        The points in order, or a function ``t -> (m(t), n)`` for a time-varying
+        sequence (the number of points may change with ``t``). A closed curve whose
+        last point repeats the first is accepted: the repeat is dropped.
+    closed : bool
+        Join the last point to the first with a periodic spline.
+    periods : sequence, optional
+        Torus periods ``(T_1, ..., T_n)``, ``None`` for non-wrapping coordinates
+        (Appendix); consecutive points are joined through the nearest replica.
+    samples : int
+        Minimum number of samples of the global coarse stage; when there are fewer
+        points, each spline segment is subdivided evenly.
+
+    Notes
+    -----
+    The parameter is the normalized chord length ``s in [0, 1]``. For a time-varying
+    sequence it is re-made at each time, so ``dr/dt`` at fixed ``s`` means nothing; the
+    field takes the curve's motion from the closest point at shifted times instead.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    >>> c = SampledCurve(np.stack([np.cos(u), np.sin(u)], axis=-1))
+    >>> c.dim, c.s_range
+    (2, (0.0, 1.0))
+    >>> bool(np.allclose(np.linalg.norm(c.evaluate(np.linspace(0, 1, 7)), axis=-1), 1, atol=1e-6))
+    True
+    """
+
+    def __init__(self, points, closed: bool = True, periods=None, *, samples: int = 1000):
+        self.closed = bool(closed)
+        self.samples = as_int(samples, "samples", minimum=8)
+        self.s_range = (0.0, 1.0)
+        if callable(points):
+            self._points_fn: Callable | None = points
+            first = self._validated(points(0.0), "points(t)", dim=None)
+            self.is_static = False
+        else:
+            self._points_fn = None
+            first = self._validated(points, "points", dim=None)
+            self.is_static = True
+        self.dim = first.shape[1]
+        self.periods = as_periods(periods, self.dim)
+        self._spline_at = functools.lru_cache(maxsize=16)(self._build)
+        if self.is_static:
+            self._static = self._make(first, "points")
+        else:
+            self._static = None
+            self._make(first, "points(t)")  # fail now, not at the first query
+
+    @classmethod
+    def from_waypoints(cls, waypoints, closed: bool = True, periods=None, *, samples: int = 1000):
+        """A smooth curve through a few waypoints (the paper's interpolation remark, Sec. VI-A).
+
+        A cubic spline in the chord-length parameter (periodic when ``closed``), sampled
+        densely (``samples``) for the global stage. At least 2 waypoints for an open
+        curve, 3 for a closed one.
+
+        Examples
+        --------
+        >>> c = SampledCurve.from_waypoints([[0, 0], [4, 0], [4, 3], [0, 3]], closed=True)
+        >>> c.evaluate(0.0).round(12).tolist()
+        [0.0, 0.0]
+        """
+        return cls(waypoints, closed=closed, periods=periods, samples=samples)
+
+    # ----- construction -----
+    def _validated(self, points, name: str, dim) -> np.ndarray:
+        try:
+            p = as_finite_array(points, name)
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(str(exc)) from None
+        if p.ndim != 2 or p.shape[1] < 2:
+            raise ValueError(f"{name} must have shape (m, n) with n >= 2, got shape {p.shape}")
+        if dim is not None and p.shape[1] != dim:
+            raise CurveEvaluationError(f"{name} must keep dimension {dim}, got shape {p.shape}")
+        if self.closed and p.shape[0] > 2 and np.array_equal(p[0], p[-1]):
+            p = p[:-1]
+        need = 3 if self.closed else 2
+        if p.shape[0] < need:
+            kind = "closed" if self.closed else "open"
+            raise ValueError(f"{name} must hold at least {need} points for a {kind} curve, got {p.shape[0]}")
+        return p
+
+    def _make(self, points: np.ndarray, name: str) -> tuple[_Spline, np.ndarray, np.ndarray]:
+        spline = _Spline(points, self.closed, self.periods, name)
+        knots = spline.knots if self.closed is False else spline.knots[:-1]
+        per = max(1, math.ceil(self.samples / max(1, spline.knots.shape[0] - 1)))
+        if per == 1:
+            grid = knots
+            coarse = spline.nodes[: grid.shape[0]]
+        else:
+            steps = np.arange(per) / per
+            grid = (spline.knots[:-1, None] + np.diff(spline.knots)[:, None] * steps).ravel()
+            if not self.closed:
+                grid = np.append(grid, 1.0)
+            coarse = spline.evaluate(grid, 0)[0]
+        return spline, grid, coarse
+
+    def _build(self, t: float):
+        raw = self._points_fn(t)
+        try:
+            pts = self._validated(raw, "points(t)", dim=self.dim)
+        except ValueError as exc:
+            raise CurveEvaluationError(f"at t = {t!r}: {exc}") from None
+        return self._make(pts, "points(t)")
+
+    def _geometry(self, t: float):
+        return self._static if self._static is not None else self._spline_at(float(t))
+
+    # ----- kernels -----
+    @property
+    def has_time_parametrization(self) -> bool:
+        return self.is_static
+
+    def _r(self, s, t):
+        return self._geometry(t)[0].evaluate(s, 0)[0]
+
+    def _r_ds(self, s, t):
+        r, d = self._geometry(t)[0].evaluate(s, 1)
+        return r, d
+
+    def _r_ds_dss(self, s, t):
+        r, d, dd = self._geometry(t)[0].evaluate(s, 2)
+        return r, d, dd
+
+    def _coarse(self, t):
+        _, grid, coarse = self._geometry(t)
+        return grid, coarse
+
+    @property
+    def points(self) -> np.ndarray:
+        """The static points ``(m, n)`` (a copy); ValueError for a moving sequence."""
+        if self._static is None:
+            raise ValueError("points is only defined for a static SampledCurve; call the function of t")
+        return self._static[0].nodes[:-1 if self.closed else None].copy()
+
+    def __repr__(self) -> str:
+        kind = "closed" if self.closed else "open"
+        motion = "static" if self.is_static else "time-varying"
+        return f"SampledCurve(n={self.dim}, {kind}, {motion})"

@@ -1,0 +1,456 @@
+"""The constructive time-varying vector field of eqs. (19)-(25).
+
+``Psi(x, t) = eta (Psi_G + Psi_H) + Psi_T`` with
+
+- convergence ``Psi_G = -G(D) D / D`` (eq. 19; ``Psi_G = 0`` on the curve),
+- traversal ``Psi_H = H(D) T*`` (eq. 20, ``T*`` the unit tangent at the closest point),
+- feedforward ``Psi_T = -Pi_T dD/dt`` (eq. 21, ``Pi_T`` the projection of eq. 7),
+- ``eta`` the positive root of eq. (23), so that ``|Psi| = v_r`` (eq. 24).
+
+``Psi_T`` is the curve's velocity at the closest point with its tangential part
+removed: ``-Pi_T dD/dt = Pi_T (dr/dt)(s*, t)``, since the motion of ``s*`` only adds a
+multiple of ``T*``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
+from .curves.base import Curve
+from .errors import AssumptionError, DegenerateCurveError
+from .gains import Gain, as_gain
+from .projection import REFINE_TOL, project, refine
+
+__all__ = ["VectorField", "FieldSample"]
+
+
+@dataclass(frozen=True)
+class FieldSample:
+    """The field and its parts at a batch of points (leading shape ``B = x.shape[:-1]``).
+
+    ``psi = eta * (convergence + traversal) + feedforward`` (eq. 22).
+
+    Attributes
+    ----------
+    psi : (B, n)
+        The field ``Psi(x, t)`` (eq. 25).
+    convergence : (B, n)
+        ``Psi_G = -G(D) D/D`` (eq. 19), before scaling by ``eta``.
+    traversal : (B, n)
+        ``Psi_H = H(D) T*`` (eq. 20), before scaling by ``eta``.
+    feedforward : (B, n)
+        ``Psi_T = -Pi_T dD/dt`` (eq. 21).
+    eta : (B,)
+        Scaling of eq. (24) (``v_r`` when the field is not normalized).
+    distance : (B,)
+        ``D(x, t)`` (eq. 4).
+    distance_vector : (B, n)
+        ``D(x, t) = x - x*`` (eq. 3).
+    closest_point : (B, n)
+        ``x*`` (eq. 2).
+    s : (B,)
+        ``s*`` (eq. 1).
+    tangent : (B, n)
+        ``T*``, unit, in the direction of travel (eq. 6; reversed when ``reverse``).
+    ambiguous : (B,) bool
+        Several separate closest points (x not in U, Def. 2).
+    at_end : (B,) bool
+        The closest point is the final endpoint of an open curve: the end is reached.
+    saturated : (B,) bool
+        Assumption 3 failed there and ``on_fast_curve='saturate'`` replaced the command.
+    """
+
+    psi: np.ndarray
+    convergence: np.ndarray
+    traversal: np.ndarray
+    feedforward: np.ndarray
+    eta: np.ndarray
+    distance: np.ndarray
+    distance_vector: np.ndarray
+    closest_point: np.ndarray
+    s: np.ndarray
+    tangent: np.ndarray
+    ambiguous: np.ndarray
+    at_end: np.ndarray
+    saturated: np.ndarray
+
+
+_FAST_CURVE = ("raise", "saturate")
+_FEEDFORWARD = ("auto", "resolve")
+
+
+class VectorField:
+    """The normalized time-varying vector field of eq. (25).
+
+    Parameters
+    ----------
+    curve : Curve
+        The target curve ``r(s, t)``.
+    v_r : float
+        The field's norm, the robot's speed (``|Psi| = v_r``), > 0.
+    gain : Gain or callable
+        A G-type function (Def. 5), e.g. ``ArctanGain(kf)``; a plain callable ``G(D)`` is
+        checked and wrapped in :class:`~curvefield.gains.CustomGain`.
+    normalized : bool
+        True: ``eta`` from eq. (24). False: ``eta = v_r``, the plain sum of eq. (10).
+    reverse : bool
+        Traverse the curve towards decreasing ``s``.
+    on_fast_curve : {'raise', 'saturate'}
+        What to do where ``|Psi_T| >= v_r`` (Assumption 3 fails, eq. 24 has no real
+        root). 'raise': :class:`~curvefield.errors.AssumptionError`. 'saturate': command
+        ``v_r Psi_T / |Psi_T|`` (all the speed goes to following the curve's normal
+        motion; ``eta = 0``) and flag the point in ``FieldSample.saturated``.
+    tie_tolerance : float
+        Relative tolerance for equally close closest points (see ``closest_point``).
+    feedforward : {'auto', 'resolve'}
+        How ``dD/dt`` is obtained. 'auto': from ``dr/dt`` at ``s*`` (analytic when the
+        curve has it, else central differences in ``t``), or by 'resolve' for curves
+        without a time parametrization. 'resolve': Sec. VI-A's method, the closest point
+        solved again at ``t +- time_step`` on the same branch, central differences.
+    time_step : float
+        Step of the time differences ('resolve' and ``jacobian``'s ``dPsi/dt``), seconds.
+    max_candidates : int
+        Candidates kept by the global coarse stage.
+
+    Notes
+    -----
+    Open (bounded) curves: the paper assumes open curves are unbounded. Here, while the
+    closest point is inside the curve the field is eq. (25). Where the closest point is
+    the final endpoint (``at_end``), the traversal term is dropped, so the field points
+    at the endpoint with norm ``v_r`` and vanishes (up to ``Psi_T``) on it: a robot
+    stops there instead of running past the end. At the first endpoint the terms are
+    no longer orthogonal, and ``eta`` solves the general quadratic
+    ``|eta Psi_S + Psi_T| = v_r``, so the norm is still ``v_r``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from curvefield import VectorField, ArctanGain
+    >>> from curvefield.curves import figure_eight
+    >>> field = VectorField(figure_eight(), v_r=1.2, gain=ArctanGain(kf=2.0))
+    >>> psi = field([[-8.2, -16.1, 4.7], [6.0, 0.0, 5.0]])
+    >>> psi.shape, np.linalg.norm(psi, axis=-1).round(12).tolist()
+    ((2, 3), [1.2, 1.2])
+    """
+
+    def __init__(self, curve: Curve, v_r: float, gain, normalized: bool = True, reverse: bool = False, *,
+                 on_fast_curve: str = "raise", tie_tolerance: float = 1e-8, feedforward: str = "auto",
+                 time_step: float = 1e-4, max_candidates: int = 8):
+        if not isinstance(curve, Curve):
+            raise TypeError(f"curve must be a Curve (ParametricCurve, SampledCurve, ...), got {type(curve).__name__}")
+        self.curve = curve
+        self.v_r = as_positive(v_r, "v_r")
+        self.gain: Gain = as_gain(gain)
+        self.normalized = bool(normalized)
+        self.reverse = bool(reverse)
+        self.on_fast_curve = as_choice(on_fast_curve, "on_fast_curve", _FAST_CURVE)
+        self.tie_tolerance = as_nonnegative(tie_tolerance, "tie_tolerance")
+        self.feedforward = as_choice(feedforward, "feedforward", _FEEDFORWARD)
+        self.time_step = as_positive(time_step, "time_step")
+        self.max_candidates = as_int(max_candidates, "max_candidates", minimum=1)
+
+    def __repr__(self) -> str:
+        return (f"VectorField({self.curve!r}, v_r={self.v_r}, gain={self.gain!r}, "
+                f"normalized={self.normalized}, reverse={self.reverse})")
+
+    # ----- public API -----
+    def __call__(self, x, t: float = 0.0) -> np.ndarray:
+        """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
+        return self.evaluate(x, t).psi
+
+    def evaluate(self, x, t: float = 0.0, prev=None) -> FieldSample:
+        """The field and all its parts at ``x (..., n)``.
+
+        Parameters
+        ----------
+        x : array_like, shape (..., n)
+        t : float
+        prev : array_like, optional
+            The previous command, broadcastable to ``x``'s shape. Where ``x`` has several
+            closest points (``ambiguous``), the candidate whose field vector is closest in
+            direction to ``prev`` is chosen (Sec. III, item 3); otherwise the nearest
+            candidate found first.
+        """
+        X, t, shape = self._inputs(x, t)
+        P = None
+        if prev is not None:
+            P = np.broadcast_to(as_finite_array(prev, "prev"), shape + (self.curve.dim,)).reshape(X.shape)
+        out = self._sample(X, t, P)
+        return FieldSample(**{k: v.reshape(shape + v.shape[1:]) for k, v in out.items()})
+
+    def jacobian(self, x, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """``dPsi/dx`` of shape ``(..., n, n)`` and ``dPsi/dt`` of shape ``(..., n)``.
+
+        ``dPsi/dx`` is analytic: it differentiates the optimality condition (eq. 12),
+        ``ds*/dx = r' / (|r'|^2 - D . r'')``, through eqs. (19)-(24). For a time-varying
+        curve without a time parametrization (a moving point sequence) it is taken by
+        central differences in ``x`` instead. ``dPsi/dt`` is a central difference in
+        ``t`` with ``time_step`` (zero for static curves). Entry ``[..., i, j]`` is
+        ``dPsi_i / dx_j``. At points not in U the jacobian is that of the chosen branch.
+        """
+        X, t, shape = self._inputs(x, t)
+        n = self.curve.dim
+        if self.curve.is_static or self.curve.has_time_parametrization:
+            J = self._jacobian_analytic(X, t)
+        else:
+            J = self._jacobian_numeric(X, t)
+        if self.curve.is_static:
+            dt = np.zeros_like(X)
+        else:
+            h = self.time_step
+            both = self._sample(np.concatenate([X, X]), t, None, times=(t + h, t - h))["psi"]
+            dt = (both[: X.shape[0]] - both[X.shape[0]:]) / (2.0 * h)
+        return J.reshape(shape + (n, n)), dt.reshape(shape + (n,))
+
+    # ----- kernels -----
+    def _inputs(self, x, t):
+        X = as_points(x, self.curve.dim, "x")
+        t = as_time(t)
+        shape = X.shape[:-1]
+        return X.reshape(-1, self.curve.dim), t, shape
+
+    def _project(self, X, t):
+        return project(self.curve, X, t, self.tie_tolerance, self.max_candidates)
+
+    def _sample(self, X, t, prev, times=None):
+        if times is not None:  # two times stacked: first half at times[0], second at times[1]
+            half = X.shape[0] // 2
+            a = self._sample(X[:half], times[0], None)
+            b = self._sample(X[half:], times[1], None)
+            return {k: np.concatenate([a[k], b[k]]) for k in a}
+        proj = self._project(X, t)
+        out = self._components(X, t, proj["s"], proj["distance_vector"], proj["at_endpoint"])
+        out["ambiguous"] = proj["ambiguous"]
+        out["distance_vector"] = proj["distance_vector"]
+        out["closest_point"] = proj["point"]
+        out["s"] = proj["s"]
+        if prev is not None and proj["ambiguous"].any():
+            self._choose_by_previous(X, t, prev, proj, out)
+        return out
+
+    def _choose_by_previous(self, X, t, prev, proj, out):
+        """Sec. III item 3: among equally close candidates, the one closest to ``prev``."""
+        rows, slots = np.nonzero(proj["tied"] & proj["ambiguous"][:, None])
+        s = proj["candidates_s"][rows, slots]
+        Xr = X[rows]
+        D = self.curve.difference(Xr, self.curve._r(s, t))
+        ends = self._endpoint_mask(s)
+        alt = self._components(Xr, t, s, D, ends)
+        score = np.einsum("ij,ij->i", alt["psi"], prev[rows])
+        # For each row, the slot with the best score.
+        order = np.lexsort((-score, rows))
+        first = np.ones(order.shape[0], dtype=bool)
+        first[1:] = rows[order][1:] != rows[order][:-1]
+        pick = order[first]
+        r = rows[pick]
+        for k, v in alt.items():
+            out[k][r] = v[pick]
+        out["s"][r] = s[pick]
+        out["distance_vector"][r] = D[pick]
+        out["closest_point"][r] = Xr[pick] - D[pick]
+
+    def _endpoint_mask(self, s):
+        if self.curve.closed:
+            return np.zeros(s.shape, dtype=bool)
+        eps = 4.0 * REFINE_TOL * self.curve.length_s
+        s0, s1 = self.curve.s_range
+        return (s - s0 <= eps) | (s1 - s <= eps)
+
+    def _terminal(self, s, at_endpoint):
+        s0, s1 = self.curve.s_range
+        end = s0 if self.reverse else s1
+        return at_endpoint & (np.abs(s - end) <= 4.0 * REFINE_TOL * self.curve.length_s)
+
+    def _tangent(self, s, t, dr):
+        speed = np.linalg.norm(dr, axis=-1)
+        _, pts = self.curve._coarse(t)
+        tiny = 1e-12 * max(1.0, float(np.max(np.ptp(pts, axis=0)))) / self.curve.length_s
+        if np.any(speed <= tiny):
+            k = int(np.flatnonzero(speed <= tiny)[0])
+            raise DegenerateCurveError(
+                f"the curve's tangent vanishes at s = {s[k]!r}, t = {t!r} (|dr/ds| = {speed[k]:.3g}): "
+                "the traversal direction is undefined there (a cusp or a stop in the parametrization)"
+            )
+        sign = -1.0 if self.reverse else 1.0
+        return sign * dr / speed[:, None], speed
+
+    def _components(self, X, t, s, Dvec, at_endpoint):
+        _, dr = self.curve._r_ds(s, t)
+        T, _ = self._tangent(s, t, dr)
+        dist = np.linalg.norm(Dvec, axis=-1)
+        on = dist > 0.0
+        Dhat = np.where(on[:, None], Dvec / np.where(on, dist, 1.0)[:, None], 0.0)
+        G = self.gain.G(dist)
+        H = np.where(self._terminal(s, at_endpoint), 0.0, self.gain.H(dist))
+        psi_G = -G[:, None] * Dhat
+        psi_H = H[:, None] * T
+        psi_T = self._feedforward_term(X, t, s, T)
+        psi_S = psi_G + psi_H
+        eta, psi, saturated = self._normalize(psi_S, psi_T, t)
+        return dict(
+            psi=psi, convergence=psi_G, traversal=psi_H, feedforward=psi_T, eta=eta,
+            distance=dist, tangent=T, at_end=self._terminal(s, at_endpoint), saturated=saturated,
+        )
+
+    def _feedforward_term(self, X, t, s, T):
+        """``Psi_T = Pi_T dx*/dt`` (eq. 21)."""
+        if self.curve.is_static:
+            return np.zeros_like(X)
+        if self.feedforward == "auto" and self.curve.has_time_parametrization:
+            v = self.curve._r_dt(s, t)
+        else:
+            v = self._resolved_velocity(X, t, s)
+        return v - T * np.einsum("ij,ij->i", T, v)[:, None]
+
+    def _resolved_velocity(self, X, t, s):
+        """``dx*/dt`` from the closest point re-solved at ``t +- h`` (Sec. VI-A), same branch.
+
+        The solve at the shifted times is seeded by ``s*(x, t)`` and bracketed by three
+        coarse spacings on each side: a global re-solve could jump to another branch near
+        the singular set, which is not the derivative of this branch.
+        """
+        h = self.time_step
+        curve = self.curve
+        pts = []
+        for tau in (t + h, t - h):
+            grid, _ = curve._coarse(tau)
+            w = 3.0 * float(np.max(np.diff(grid)))
+            a, b = s - w, s + w
+            if not curve.closed:
+                a, b = np.maximum(a, curve.s_range[0]), np.minimum(b, curve.s_range[1])
+            st = refine(curve, X, tau, a, b)
+            pts.append(X - curve.difference(X, curve._r(st, tau)))
+        return curve.difference(pts[0], pts[1]) / (2.0 * h)
+
+    def _normalize(self, psi_S, psi_T, t):
+        N = psi_S.shape[0]
+        saturated = np.zeros(N, dtype=bool)
+        if not self.normalized:
+            eta = np.full(N, self.v_r)
+            return eta, eta[:, None] * psi_S + psi_T, saturated
+        a = np.einsum("ij,ij->i", psi_S, psi_S)
+        b = np.einsum("ij,ij->i", psi_S, psi_T)
+        ff2 = np.einsum("ij,ij->i", psi_T, psi_T)
+        c = self.v_r**2 - ff2
+        fast = c <= 0.0
+        if fast.any():
+            if self.on_fast_curve == "raise":
+                worst = float(np.sqrt(ff2.max()))
+                raise AssumptionError(
+                    f"the curve moves too fast for the robot at {int(fast.sum())} point(s) at t = {t!r}: "
+                    f"its local speed |Pi_T dD/dt| = {worst:.6g} reaches v_r = {self.v_r:.6g} "
+                    "(Assumption 3, eq. 8), so no eta gives |Psi| = v_r; raise v_r, slow the curve, "
+                    "or pass on_fast_curve='saturate'"
+                )
+            saturated = fast
+        eta = _positive_root(a, b, np.maximum(c, 0.0))
+        psi = eta[:, None] * psi_S + psi_T
+        if saturated.any():
+            nrm = np.sqrt(ff2[saturated])
+            psi[saturated] = self.v_r * psi_T[saturated] / nrm[:, None]
+            eta[saturated] = 0.0
+        return eta, psi, saturated
+
+    # ----- jacobian -----
+    def _jacobian_analytic(self, X, t):
+        curve, gain = self.curve, self.gain
+        N, n = X.shape
+        proj = self._project(X, t)
+        s, Dvec = proj["s"], proj["distance_vector"]
+        _, r1, r2 = curve._r_ds_dss(s, t)
+        T, speed = self._tangent(s, t, r1)
+        dist = np.linalg.norm(Dvec, axis=-1)
+        on = dist > 0.0
+        Dhat = np.where(on[:, None], Dvec / np.where(on, dist, 1.0)[:, None], 0.0)
+
+        # ds*/dx from the optimality condition (eq. 12); s* is pinned at an endpoint.
+        alpha = speed**2 - np.einsum("ij,ij->i", Dvec, r2)
+        alpha = np.maximum(alpha, 1e-12 * speed**2)  # focal points: not in U, keep finite
+        grad_s = r1 / alpha[:, None]
+        grad_s[proj["at_endpoint"]] = 0.0
+        eye = np.broadcast_to(np.eye(n), (N, n, n))
+        dD = eye - r1[:, :, None] * grad_s[:, None, :]
+
+        G, dG = gain.G(dist), gain.dG(dist)
+        terminal = self._terminal(s, proj["at_endpoint"])
+        H = np.where(terminal, 0.0, gain.H(dist))
+        dH = np.where(terminal, 0.0, gain.dH(dist))
+        q = np.where(on, G / np.where(on, dist, 1.0), dG)  # G/D -> G'(0) on the curve
+        outer_hat = Dhat[:, :, None] * Dhat[:, None, :]
+        J_G = -q[:, None, None] * dD - (dG - q)[:, None, None] * outer_hat
+
+        t_unsigned = r1 / speed[:, None]
+        dT_ds = (r2 - t_unsigned * np.einsum("ij,ij->i", t_unsigned, r2)[:, None]) / speed[:, None]
+        if self.reverse:
+            dT_ds = -dT_ds
+        dT = dT_ds[:, :, None] * grad_s[:, None, :]
+        J_H = T[:, :, None] * (dH[:, None] * Dhat)[:, None, :] + H[:, None, None] * dT
+
+        psi_S = -G[:, None] * Dhat + H[:, None] * T
+        if curve.is_static:
+            psi_T = np.zeros((N, n))
+            J_T = np.zeros((N, n, n))
+        else:
+            v = curve._r_dt(s, t)
+            dv = curve._r_dst(s, t)[:, :, None] * grad_s[:, None, :]
+            Tv = np.einsum("ij,ij->i", T, v)
+            psi_T = v - T * Tv[:, None]
+            row = np.einsum("ij,ijk->ik", T, dv) + np.einsum("ij,ijk->ik", v, dT)
+            J_T = dv - Tv[:, None, None] * dT - T[:, :, None] * row[:, None, :]
+        J_S = J_G + J_H
+        if not self.normalized:
+            return self.v_r * J_S + J_T
+
+        a = np.einsum("ij,ij->i", psi_S, psi_S)
+        b = np.einsum("ij,ij->i", psi_S, psi_T)
+        ff2 = np.einsum("ij,ij->i", psi_T, psi_T)
+        c = self.v_r**2 - ff2
+        if np.any(c <= 0.0) and self.on_fast_curve == "raise":
+            self._normalize(psi_S, psi_T, t)  # raises with the full message
+        c = np.maximum(c, 0.0)
+        eta = _positive_root(a, b, c)
+        JSt = np.swapaxes(J_S, 1, 2)
+        JTt = np.swapaxes(J_T, 1, 2)
+        grad_a = 2.0 * np.einsum("ijk,ik->ij", JSt, psi_S)
+        grad_b = np.einsum("ijk,ik->ij", JSt, psi_T) + np.einsum("ijk,ik->ij", JTt, psi_S)
+        grad_c = -2.0 * np.einsum("ijk,ik->ij", JTt, psi_T)
+        root = np.sqrt(b * b + a * c)
+        ok = (a > 0.0) & (root > 0.0)
+        a_s, root_s = np.where(ok, a, 1.0), np.where(ok, root, 1.0)
+        grad_eta = (-grad_b + (2.0 * b[:, None] * grad_b + c[:, None] * grad_a + a[:, None] * grad_c)
+                    / (2.0 * root_s[:, None]) - eta[:, None] * grad_a) / a_s[:, None]
+        grad_eta[~ok] = 0.0
+        J = psi_S[:, :, None] * grad_eta[:, None, :] + eta[:, None, None] * J_S + J_T
+        sat = c <= 0.0
+        if sat.any():  # saturated: Psi = v_r Psi_T/|Psi_T|
+            u = psi_T[sat] / np.sqrt(ff2[sat])[:, None]
+            proj_u = np.eye(n) - u[:, :, None] * u[:, None, :]
+            J[sat] = self.v_r * proj_u @ J_T[sat] / np.sqrt(ff2[sat])[:, None, None]
+        return J
+
+    def _jacobian_numeric(self, X, t):
+        N, n = X.shape
+        _, pts = self.curve._coarse(t)
+        h = 1e-6 * max(1.0, float(np.max(np.ptp(pts, axis=0))))
+        steps = np.eye(n) * h
+        Xs = np.concatenate([X[:, None, :] + steps[None], X[:, None, :] - steps[None]], axis=1).reshape(-1, n)
+        psi = self._sample(Xs, t, None)["psi"].reshape(N, 2, n, n)
+        # psi[:, 0, j, :] = Psi(x + h e_j); entry [i, j] is dPsi_i/dx_j.
+        return np.swapaxes((psi[:, 0] - psi[:, 1]) / (2.0 * h), 1, 2)
+
+
+def _positive_root(a, b, c):
+    """The root ``eta >= 0`` of ``a eta^2 + 2 b eta - c = 0`` (eq. 23/24, ``c >= 0``).
+
+    ``a = |Psi_S|^2`` is 1 except at the endpoints of open curves; the two algebraically
+    equal forms avoid cancellation for either sign of ``b``. ``eta = 0`` where ``Psi_S = 0``.
+    """
+    root = np.sqrt(b * b + a * c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pos = c / (b + root)
+        neg = (root - b) / a
+    eta = np.where(b >= 0.0, pos, neg)
+    return np.where((a > 0.0) & np.isfinite(eta), eta, 0.0)

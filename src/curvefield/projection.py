@@ -1,0 +1,343 @@
+"""The closest point ``s*(x, t)`` of Def. 1, global, with ties and the torus.
+
+Two stages, as in Sec. VI-A, made robust:
+
+1. **Global coarse stage.** The distance from every query point to every coarse sample
+   of the curve. Every discrete local minimum whose sampled distance is within one
+   sample spacing of the smallest one is a candidate (up to ``max_candidates`` of them):
+   the true global minimizer lies within half a spacing of such a sample, so it is
+   never missed, and a far query never follows a wrong branch.
+2. **Refinement** of each candidate on its bracket ``[s_(k-1), s_(k+1)]``: the root of
+   the optimality condition ``g(s) = -D(s)^T r'(s) = 0`` (eq. 12), by the Illinois
+   variant of regula falsi with bisection safeguards, to ``|delta s| <= 1e-12 (s1-s0)``.
+   Root-finding on ``g`` rather than minimizing ``|D|^2`` keeps full precision (a
+   minimum of ``|D|^2`` is only located to ``sqrt(eps)``).
+
+Ties (points not in U, Def. 2): a candidate whose distance is within
+``tie_tolerance * max(D, scale)`` of the best and whose closest point lies more than one
+sample spacing away from the best one makes the point ``ambiguous``; so does a closed
+curve all of whose samples are within that tolerance of the best distance (the centre
+of a circle). On a torus (``periods``), differences are taken to the nearest replica
+(eqs. 58-63).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import as_int, as_nonnegative, as_points, as_time
+from .curves.base import Curve
+
+__all__ = ["Projection", "closest_point"]
+
+REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 - s0
+MAX_REFINE_ITER = 200  # cap of the refinement loop (it needs ~10-40)
+CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
+
+
+@dataclass(frozen=True)
+class Projection:
+    """Closest points of a batch of query points (leading shape ``B = x.shape[:-1]``).
+
+    Attributes
+    ----------
+    s : ndarray, shape B
+        Parameter of the closest point, in ``[s0, s1)`` (closed) or ``[s0, s1]`` (open).
+    point : ndarray, shape B + (n,)
+        The closest point ``x*`` (eq. 2; eq. 63 on a torus: the replica nearest ``x``).
+    distance_vector : ndarray, shape B + (n,)
+        ``D = x - x*`` (eq. 3).
+    distance : ndarray, shape B
+        ``D = |D|`` (eq. 4).
+    ambiguous : ndarray of bool, shape B
+        True where two or more separate parts of the curve are equally close (x not in U).
+    at_endpoint : ndarray of bool, shape B
+        True where the closest point is an endpoint of an open curve.
+    candidates_s, candidates_distance : ndarray, shape B + (K,)
+        The refined local candidates, best first; slots without a candidate repeat the best.
+    tied : ndarray of bool, shape B + (K,)
+        The candidates equally close as the best one and separate from it (slot 0 is
+        the best itself and is always True).
+    """
+
+    s: np.ndarray
+    point: np.ndarray
+    distance_vector: np.ndarray
+    distance: np.ndarray
+    ambiguous: np.ndarray
+    at_endpoint: np.ndarray
+    candidates_s: np.ndarray
+    candidates_distance: np.ndarray
+    tied: np.ndarray
+
+
+def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-8,
+                  max_candidates: int = 8) -> Projection:
+    """Global closest point on ``curve`` of each point of ``x`` at time ``t`` (Def. 1).
+
+    Parameters
+    ----------
+    curve : Curve
+    x : array_like, shape (..., n)
+    t : float
+    tie_tolerance : float
+        Relative tolerance under which two separate candidates count as equally close.
+        The default 1e-8 is a thousand times the refinement's accuracy, so round-off
+        never makes a tie, while points within ~1e-8 of the singular set are reported.
+    max_candidates : int
+        Number of candidates kept from the coarse stage.
+
+    Returns
+    -------
+    Projection
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from curvefield.curves import circle
+    >>> p = closest_point(circle(radius=2.0), [[3.0, 0.0], [0.0, 0.0]])
+    >>> p.distance.round(12).tolist(), p.ambiguous.tolist()
+    ([1.0, 2.0], [False, True])
+    """
+    if not isinstance(curve, Curve):
+        raise TypeError(f"curve must be a Curve, got {type(curve).__name__}")
+    X = as_points(x, curve.dim, "x")
+    t = as_time(t)
+    tol = as_nonnegative(tie_tolerance, "tie_tolerance")
+    K = as_int(max_candidates, "max_candidates", minimum=1)
+    shape = X.shape[:-1]
+    res = project(curve, X.reshape(-1, curve.dim), t, tol, K)
+    return Projection(**{k: v.reshape(shape + v.shape[1:]) for k, v in res.items()})
+
+
+# --------------------------------------------------------------------------------------
+# Kernels: X (N, n) float64, t float. No validation.
+# --------------------------------------------------------------------------------------
+
+def _coarse_geometry(curve: Curve, t: float):
+    """Coarse samples, their spacing, and the scale used by tolerances."""
+    grid, pts = curve._coarse(t)
+    if curve.closed:
+        steps = curve.difference(np.roll(pts, -1, axis=0), pts)
+    else:
+        steps = curve.difference(pts[1:], pts[:-1])
+    spacing = float(np.max(np.linalg.norm(steps, axis=-1)))
+    scale = float(np.max(np.ptp(pts, axis=0)))
+    return grid, pts, spacing, max(scale, spacing)
+
+
+def _squared_distances(curve: Curve, X: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """``|x_i - p_k|^2`` for a chunk of queries ``(c, n)`` and samples ``(m, n)``."""
+    if curve.periods is None:
+        centre = pts.mean(axis=0)
+        a = X - centre
+        b = pts - centre
+        d2 = np.einsum("ij,ij->i", a, a)[:, None] - 2.0 * (a @ b.T) + np.einsum("ij,ij->i", b, b)[None, :]
+        return np.maximum(d2, 0.0)
+    diff = curve.difference(X[:, None, :], pts[None, :, :])
+    return np.einsum("ikj,ikj->ik", diff, diff)
+
+
+def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int):
+    """Coarse stage: indices ``(N, K)`` of candidate samples, validity mask, max distance."""
+    N, m = X.shape[0], pts.shape[0]
+    K = min(K, m)
+    idx = np.zeros((N, K), dtype=np.int64)
+    valid = np.zeros((N, K), dtype=bool)
+    dmax = np.zeros(N)
+    dmin = np.zeros(N)
+    rows = max(1, CHUNK_ELEMENTS // max(1, m * (curve.dim if curve.periods else 1)))
+    for lo in range(0, N, rows):
+        hi = min(N, lo + rows)
+        d2 = _squared_distances(curve, X[lo:hi], pts)
+        c = hi - lo
+        is_min = np.empty((c, m), dtype=bool)
+        # Discrete local minima: strictly below the left neighbour, not above the right.
+        is_min[:, 1:-1] = (d2[:, 1:-1] < d2[:, :-2]) & (d2[:, 1:-1] <= d2[:, 2:])
+        if curve.closed:
+            is_min[:, 0] = (d2[:, 0] < d2[:, -1]) & (d2[:, 0] <= d2[:, 1])
+            is_min[:, -1] = (d2[:, -1] < d2[:, -2]) & (d2[:, -1] <= d2[:, 0])
+        else:
+            is_min[:, 0] = d2[:, 0] <= d2[:, 1]
+            is_min[:, -1] = d2[:, -1] < d2[:, -2]
+        best = np.argmin(d2, axis=1)
+        r = np.arange(c)
+        is_min[r, best] = True  # plateaus and exact ties still yield their argmin
+        lo_d = np.sqrt(d2[r, best])
+        level = (lo_d + margin) ** 2
+        cr, cc = np.nonzero(is_min & (d2 <= level[:, None]))
+        # The K smallest candidates of each row: sort by (row, distance), rank within row.
+        order = np.lexsort((d2[cr, cc], cr))
+        cr, cc = cr[order], cc[order]
+        starts = np.searchsorted(cr, r)
+        rank = np.arange(cr.shape[0]) - starts[cr]
+        keep = rank < K
+        idx[lo + cr[keep], rank[keep]] = cc[keep]
+        valid[lo + cr[keep], rank[keep]] = True
+        dmax[lo:hi] = np.sqrt(d2.max(axis=1))
+        dmin[lo:hi] = lo_d
+    return idx, valid, dmin, dmax
+
+
+def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float) -> np.ndarray:
+    """Optimality function ``g(s) = -D(s)^T r'(s)`` (half the s-derivative of |D|^2, eq. 12)."""
+    p, d = curve._r_ds(s, t)
+    D = curve.difference(X, p)
+    return -np.einsum("ij,ij->i", D, d)
+
+
+def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
+           ga: np.ndarray | None = None, gb: np.ndarray | None = None) -> np.ndarray:
+    """Minimize ``|x - r(s)|`` over each bracket ``[a, b]`` (one bracket per row of X).
+
+    Where ``g`` changes sign on the bracket the root is found by Illinois regula falsi
+    with a bisection step whenever the bracket fails to halve; where it does not, the
+    minimum is at the end with the smaller distance (an endpoint of an open curve).
+    """
+    a = a.astype(np.float64, copy=True)
+    b = b.astype(np.float64, copy=True)
+    ga = _g(curve, X, a, t) if ga is None else ga.copy()
+    gb = _g(curve, X, b, t) if gb is None else gb.copy()
+    out = np.empty_like(a)
+    # No sign change: increasing on the bracket -> min at a; decreasing -> at b.
+    inc = ga >= 0.0
+    dec = (gb <= 0.0) & ~inc
+    out[inc] = a[inc]
+    out[dec] = b[dec]
+    act = np.flatnonzero(~(inc | dec))
+    tol = REFINE_TOL * curve.length_s
+    a, b, ga, gb, Xa = a[act], b[act], ga[act], gb[act], X[act]
+    side = np.zeros(act.shape[0], dtype=np.int8)
+    width_ref = b - a
+    it = 0
+    for it in range(MAX_REFINE_ITER):
+        live = (b - a) > tol
+        if not live.any():
+            break
+        j = np.flatnonzero(live)
+        aj, bj, gaj, gbj = a[j], b[j], ga[j], gb[j]
+        c = bj - gbj * (bj - aj) / (gbj - gaj)
+        mid = 0.5 * (aj + bj)
+        # Bisect when the secant leaves the bracket or the bracket stopped halving.
+        stalled = (bj - aj) > 0.5 * width_ref[j]
+        bad = ~((c > aj) & (c < bj)) | (stalled & (it % 3 == 2))
+        c = np.where(bad, mid, c)
+        gc = _g(curve, Xa[j], c, t)
+        pos = gc > 0.0
+        neg = gc < 0.0
+        zero = ~(pos | neg)
+        # gc > 0: the root is left of c.
+        sj = side[j]
+        ga_new = np.where(pos & (sj == 1), 0.5 * gaj, gaj)
+        gb_new = np.where(neg & (sj == -1), 0.5 * gbj, gbj)
+        b[j] = np.where(pos | zero, c, bj)
+        gb[j] = np.where(pos, gc, gb_new)
+        a[j] = np.where(neg | zero, c, aj)
+        ga[j] = np.where(neg, gc, ga_new)
+        side[j] = np.where(pos, 1, np.where(neg, -1, 0))
+        if it % 3 == 2:
+            width_ref[j] = b[j] - a[j]
+    out[act] = 0.5 * (a + b)
+    return out
+
+
+def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, K: int = 8,
+            tie_atol: float = 0.0) -> dict:
+    """Kernel of :func:`closest_point` on ``X (N, n)``; returns a dict of arrays.
+
+    Two candidates tie when their distances differ by at most
+    ``max(tie_tolerance * max(D, scale), tie_atol)``.
+    """
+    N = X.shape[0]
+    grid, pts, spacing, scale = _coarse_geometry(curve, t)
+    m = grid.shape[0]
+    # Arcs between samples are a little longer than chords; ties up to tie_atol must be seen.
+    margin = 1.25 * spacing + tie_atol
+    idx, valid, dmin, dmax = _candidates(curve, X, pts, margin, K)
+    K = idx.shape[1]
+
+    rows, slots = np.nonzero(valid)
+    k = idx[rows, slots]
+    L = curve.length_s
+    if curve.closed:
+        lo = np.where(k > 0, grid[k - 1], grid[-1] - L)
+        hi = np.where(k < m - 1, grid[np.minimum(k + 1, m - 1)], grid[0] + L)
+    else:
+        lo = grid[np.maximum(k - 1, 0)]
+        hi = grid[np.minimum(k + 1, m - 1)]
+    sk = grid[k]
+    Xp = X[rows]
+    g_lo, g_k, g_hi = np.split(_g(curve, np.concatenate([Xp, Xp, Xp]), np.concatenate([lo, sk, hi]), t), 3)
+    right = g_k <= 0.0  # the minimum lies right of the sample
+    a = np.where(right, sk, lo)
+    b = np.where(right, hi, sk)
+    ga = np.where(right, g_k, g_lo)
+    gb = np.where(right, g_hi, g_k)
+    s_ref = curve.wrap_s(refine(curve, Xp, t, a, b, ga, gb))
+    D_ref = curve.difference(Xp, curve._r(s_ref, t))
+    d_ref = np.linalg.norm(D_ref, axis=-1)
+
+    cand_s = np.zeros((N, K))
+    cand_d = np.full((N, K), np.inf)
+    cand_s[rows, slots] = s_ref
+    cand_d[rows, slots] = d_ref
+    order = np.argsort(cand_d, axis=1, kind="stable")
+    cand_s = np.take_along_axis(cand_s, order, axis=1)
+    cand_d = np.take_along_axis(cand_d, order, axis=1)
+    present = np.isfinite(cand_d)
+    s_best = cand_s[:, 0]
+    d_best = cand_d[:, 0]
+    # Fill absent slots with the best so that every array is finite.
+    cand_s = np.where(present, cand_s, s_best[:, None])
+    cand_d = np.where(present, cand_d, d_best[:, None])
+
+    D_best = curve.difference(X, curve._r(s_best, t))
+    d_best = np.linalg.norm(D_best, axis=-1)
+    level = _tie_level(d_best, scale, tie_tolerance, tie_atol)
+    tied = _ties(curve, t, cand_s, cand_d, present, level, spacing)
+
+    ends = np.zeros(N, dtype=bool)
+    if not curve.closed:
+        eps = 4.0 * REFINE_TOL * L
+        ends = (s_best - curve.s_range[0] <= eps) | (curve.s_range[1] - s_best <= eps)
+    return dict(
+        s=s_best,
+        point=X - D_best,
+        distance_vector=D_best,
+        distance=d_best,
+        ambiguous=tied[:, 1:].any(axis=1) | (curve.closed & (dmax <= level)),
+        at_endpoint=ends,
+        candidates_s=cand_s,
+        candidates_distance=cand_d,
+        tied=tied,
+    )
+
+
+def _tie_level(d_best, scale, tie_tolerance, tie_atol):
+    """Distances up to this level count as equally close as the best one."""
+    return d_best + np.maximum(tie_tolerance * np.maximum(d_best, scale), tie_atol)
+
+
+def _ties(curve, t, cand_s, cand_d, present, level, spacing):
+    """Mask ``(N, K)`` of candidates as close as the best and separate from it.
+
+    A closed curve all of whose samples are within the level (the centre of a circle)
+    is handled by the caller through the largest sampled distance.
+    """
+    N, K = cand_s.shape
+    tied = np.zeros((N, K), dtype=bool)
+    tied[:, 0] = True
+    if K == 1:
+        return tied
+    close = present & (cand_d <= level[:, None])
+    close[:, 0] = False
+    rows, slots = np.nonzero(close)
+    if rows.size == 0:
+        return tied
+    p_best = curve._r(cand_s[rows, 0], t)
+    p_other = curve._r(cand_s[rows, slots], t)
+    apart = np.linalg.norm(curve.difference(p_other, p_best), axis=-1) > spacing
+    tied[rows[apart], slots[apart]] = True
+    return tied
