@@ -22,7 +22,7 @@ from ._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_po
 from .curves.base import Curve
 from .errors import AssumptionError, DegenerateCurveError
 from .gains import Gain, as_gain
-from .projection import REFINE_TOL, project, refine
+from .projection import REFINE_TOL, _coarse_geometry, project, refine
 
 __all__ = ["VectorField", "FieldSample"]
 
@@ -266,8 +266,8 @@ class VectorField:
 
     def _tangent(self, s, t, dr):
         speed = np.linalg.norm(dr, axis=-1)
-        _, pts = self.curve._coarse(t)
-        tiny = 1e-12 * max(1.0, float(np.max(np.ptp(pts, axis=0)))) / self.curve.length_s
+        scale = _coarse_geometry(self.curve, t)[3]
+        tiny = 1e-12 * max(1.0, scale) / self.curve.length_s
         if np.any(speed <= tiny):
             k = int(np.flatnonzero(speed <= tiny)[0])
             raise DegenerateCurveError(

@@ -8,8 +8,8 @@ Two stages, as in Sec. VI-A, made robust:
    the true global minimizer lies within half a spacing of such a sample, so it is
    never missed, and a far query never follows a wrong branch.
 2. **Refinement** of each candidate on its bracket ``[s_(k-1), s_(k+1)]``: the root of
-   the optimality condition ``g(s) = -D(s)^T r'(s) = 0`` (eq. 12), by the Illinois
-   variant of regula falsi with bisection safeguards, to ``|delta s| <= 1e-12 (s1-s0)``.
+   the optimality condition ``g(s) = -D(s)^T r'(s) = 0`` (eq. 12), by Newton's method
+   safeguarded by bisection, to ``|delta s| <= 1e-12 (s1-s0)``.
    Root-finding on ``g`` rather than minimizing ``|D|^2`` keeps full precision (a
    minimum of ``|D|^2`` is only located to ``sqrt(eps)``).
 
@@ -33,7 +33,7 @@ from .curves.base import Curve
 __all__ = ["Projection", "closest_point"]
 
 REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 - s0
-MAX_REFINE_ITER = 200  # cap of the refinement loop (it needs ~10-40)
+MAX_REFINE_ITER = 100  # cap of the refinement loop (Newton needs 3-6; bisection alone ~40)
 CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
 
 
@@ -117,7 +117,20 @@ def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-
 # --------------------------------------------------------------------------------------
 
 def _coarse_geometry(curve: Curve, t: float):
-    """Coarse samples, their spacing, and the scale used by tolerances."""
+    """Coarse samples, their spacing, and the scale used by tolerances.
+
+    Memoized on static curves (a pure cache: the value never changes).
+    """
+    if curve.is_static:
+        memo = curve.__dict__.get("_coarse_geometry_memo")
+        if memo is None:
+            memo = _measure_coarse(curve, t)
+            curve.__dict__["_coarse_geometry_memo"] = memo
+        return memo
+    return _measure_coarse(curve, t)
+
+
+def _measure_coarse(curve: Curve, t: float):
     grid, pts = curve._coarse(t)
     if curve.closed:
         steps = curve.difference(np.roll(pts, -1, axis=0), pts)
@@ -192,14 +205,17 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
            ga: np.ndarray | None = None, gb: np.ndarray | None = None) -> np.ndarray:
     """Minimize ``|x - r(s)|`` over each bracket ``[a, b]`` (one bracket per row of X).
 
-    Where ``g`` changes sign on the bracket the root is found by Illinois regula falsi
-    with a bisection step whenever the bracket fails to halve; where it does not, the
-    minimum is at the end with the smaller distance (an endpoint of an open curve).
+    Where ``g`` changes sign on the bracket, its root is found by Newton's method on
+    ``g`` with ``g' = |r'|^2 - D^T r''``, safeguarded by the bracket: a step that leaves
+    the bracket, or a point where ``g' <= 0``, is replaced by bisection, and the bracket
+    shrinks at every step, so it converges from any start (quadratically near the root:
+    3-5 steps from a coarse bracket). Where ``g`` does not change sign, the minimum is at
+    the end with the smaller distance (an endpoint of an open curve).
     """
     a = a.astype(np.float64, copy=True)
     b = b.astype(np.float64, copy=True)
-    ga = _g(curve, X, a, t) if ga is None else ga.copy()
-    gb = _g(curve, X, b, t) if gb is None else gb.copy()
+    ga = _g(curve, X, a, t) if ga is None else ga
+    gb = _g(curve, X, b, t) if gb is None else gb
     out = np.empty_like(a)
     # No sign change: increasing on the bracket -> min at a; decreasing -> at b.
     inc = ga >= 0.0
@@ -207,39 +223,34 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
     out[inc] = a[inc]
     out[dec] = b[dec]
     act = np.flatnonzero(~(inc | dec))
+    if act.size == 0:
+        return out
     tol = REFINE_TOL * curve.length_s
-    a, b, ga, gb, Xa = a[act], b[act], ga[act], gb[act], X[act]
-    side = np.zeros(act.shape[0], dtype=np.int8)
-    width_ref = b - a
-    it = 0
-    for it in range(MAX_REFINE_ITER):
-        live = (b - a) > tol
-        if not live.any():
+    a, b, Xa = a[act], b[act], X[act]
+    # Start from the secant point of the bracket.
+    c = a - ga[act] * (b - a) / (gb[act] - ga[act])
+    c = np.where((c > a) & (c < b), c, 0.5 * (a + b))
+    live = np.arange(act.shape[0])
+    for _ in range(MAX_REFINE_ITER):
+        aj, bj, cj = a[live], b[live], c[live]
+        p, d1, d2 = curve._r_ds_dss(cj, t)
+        D = curve.difference(Xa[live], p)
+        g = -np.einsum("ij,ij->i", D, d1)
+        gp = np.einsum("ij,ij->i", d1, d1) - np.einsum("ij,ij->i", D, d2)
+        # Shrink the bracket around the root: g > 0 means the root is left of c.
+        bj = np.where(g >= 0.0, cj, bj)
+        aj = np.where(g <= 0.0, cj, aj)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = cj - g / gp
+        ok = (gp > 0.0) & (newton > aj) & (newton < bj)
+        nxt = np.where(ok, newton, 0.5 * (aj + bj))
+        done = (g == 0.0) | (ok & (np.abs(nxt - cj) <= tol)) | (bj - aj <= tol)
+        a[live], b[live] = aj, bj
+        c[live] = np.where(g == 0.0, cj, nxt)
+        live = live[~done]
+        if live.size == 0:
             break
-        j = np.flatnonzero(live)
-        aj, bj, gaj, gbj = a[j], b[j], ga[j], gb[j]
-        c = bj - gbj * (bj - aj) / (gbj - gaj)
-        mid = 0.5 * (aj + bj)
-        # Bisect when the secant leaves the bracket or the bracket stopped halving.
-        stalled = (bj - aj) > 0.5 * width_ref[j]
-        bad = ~((c > aj) & (c < bj)) | (stalled & (it % 3 == 2))
-        c = np.where(bad, mid, c)
-        gc = _g(curve, Xa[j], c, t)
-        pos = gc > 0.0
-        neg = gc < 0.0
-        zero = ~(pos | neg)
-        # gc > 0: the root is left of c.
-        sj = side[j]
-        ga_new = np.where(pos & (sj == 1), 0.5 * gaj, gaj)
-        gb_new = np.where(neg & (sj == -1), 0.5 * gbj, gbj)
-        b[j] = np.where(pos | zero, c, bj)
-        gb[j] = np.where(pos, gc, gb_new)
-        a[j] = np.where(neg | zero, c, aj)
-        ga[j] = np.where(neg, gc, ga_new)
-        side[j] = np.where(pos, 1, np.where(neg, -1, 0))
-        if it % 3 == 2:
-            width_ref[j] = b[j] - a[j]
-    out[act] = 0.5 * (a + b)
+    out[act] = np.clip(c, a, b)
     return out
 
 
