@@ -20,9 +20,9 @@ from scipy.spatial import cKDTree
 from ._validate import as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
 from .errors import AssumptionError
-from .field import VectorField
+from .field import VectorField, _continuum_samples
 from .gains import ArctanGain, as_gain
-from .projection import _coarse_geometry, project
+from .projection import project
 
 __all__ = [
     "local_speed",
@@ -68,18 +68,26 @@ def local_speed(curve: Curve, times, samples: int | None = None) -> float:
     ts = as_finite_array(times, "times").reshape(-1)
     if ts.size == 0:
         raise ValueError("times must hold at least one time")
+    if samples is not None:
+        samples = as_int(samples, "samples", minimum=2)
     if curve.is_static:
         return 0.0
     probe = VectorField(curve, v_r=1.0, gain=ArctanGain(1.0), normalized=False)
     best = 0.0
-    for t in ts:  # one vectorized evaluation per time
+    for t in map(float, ts):  # one vectorized evaluation per time
         if samples is None:
-            s = curve._coarse(float(t))[0]
+            s = curve._coarse(t)[0]
         else:
             s0, s1 = curve.s_range
-            s = np.linspace(s0, s1, as_int(samples, "samples", minimum=2), endpoint=not curve.closed)
-        pts = curve._r(s, float(t))
-        ff = probe.evaluate(pts, float(t)).feedforward
+            s = np.linspace(s0, s1, samples, endpoint=not curve.closed)
+        if curve.has_time_parametrization:
+            # Directly (I - T T^T) dr/dt at the samples: the same as Psi_T at these points.
+            _, d = curve._r_ds(s, t)
+            T = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            v = curve._r_dt(s, t)
+            ff = v - T * np.einsum("ij,ij->i", T, v)[:, None]
+        else:
+            ff = probe.evaluate(curve._r(s, t), t).feedforward
         best = max(best, float(np.max(np.linalg.norm(ff, axis=-1))))
     return best
 
@@ -226,12 +234,8 @@ def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float):
             "singular points only; see singular_points"
         )
     D = float(res["distance"][0])
-    grid, pts = curve._coarse(t)
-    _, _, spacing, scale = _coarse_geometry(curve, t)
-    level = D + tolerance * max(D, scale) + 1.25 * spacing
-    d_samples = np.linalg.norm(curve.difference(x_P[None], pts), axis=-1)
-    if curve.closed and np.all(d_samples <= level):
-        s = grid  # a continuum of closest points (circle centre): all of the samples
+    if res["continuum"][0]:  # an arc of closest points: represented by its coarse samples
+        s = _continuum_samples(curve, x_P[None], t, res["distance"], tolerance)[1]
     else:
         s = res["candidates_s"][0][res["tied"][0]]
     _, d1 = curve._r_ds(s, t)
@@ -260,15 +264,17 @@ def singular_constant(curve: Curve, x_P, t: float = 0.0, tolerance: float = 1e-8
     diff = curve.difference(y[None, :, :], y[:, None, :])  # diff[i, j] = y_j - y_i
     num = 2.0 * D * np.abs(np.einsum("ijk,ik->ij", diff, T))
     den = np.einsum("ijk,ijk->ij", diff, diff)
-    np.fill_diagonal(den, np.inf)  # z = y is excluded (Lemma 10)
-    gamma = np.min(num / np.where(den > 0.0, den, np.inf), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(den > 0.0, num / den, np.inf)
+    np.fill_diagonal(ratio, np.inf)  # z = y is excluded (Lemma 10)
+    gamma = np.min(ratio, axis=1)
     return float(np.max(gamma))
 
 
 def unapproachability_threshold(K: float) -> float:
     """``K / sqrt(K^2 + 1)``: ``G(D(x_P))`` above it makes ``x_P`` unapproachable (eq. 52)."""
     K = as_nonnegative(K, "K")
-    return K / np.sqrt(K * K + 1.0)
+    return float(K / np.hypot(K, 1.0))
 
 
 @dataclass(frozen=True)
@@ -308,7 +314,7 @@ def approachability(field: VectorField, x_P, t: float = 0.0) -> Approachability:
     >>> from curvefield import VectorField, ArctanGain
     >>> from curvefield.curves import circle
     >>> a = approachability(VectorField(circle(2.0), 1.0, ArctanGain(1.0)), [0.0, 0.0])
-    >>> a.K, a.unapproachable
+    >>> round(a.K, 12), a.unapproachable
     (0.0, True)
     """
     if not isinstance(field, VectorField):

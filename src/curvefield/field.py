@@ -22,7 +22,7 @@ from ._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_po
 from .curves.base import Curve
 from .errors import AssumptionError, DegenerateCurveError
 from .gains import Gain, as_gain
-from .projection import REFINE_TOL, _coarse_geometry, project, refine
+from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, refine
 
 __all__ = ["VectorField", "FieldSample"]
 
@@ -177,7 +177,13 @@ class VectorField:
         X, t, shape = self._inputs(x, t)
         P = None
         if prev is not None:
-            P = np.broadcast_to(as_finite_array(prev, "prev"), shape + (self.curve.dim,)).reshape(X.shape)
+            p = as_finite_array(prev, "prev")
+            try:
+                P = np.broadcast_to(p, shape + (self.curve.dim,)).reshape(X.shape)
+            except ValueError:
+                raise ValueError(
+                    f"prev must be broadcastable to x's shape {shape + (self.curve.dim,)}, got shape {p.shape}"
+                ) from None
         out = self._sample(X, t, P)
         return FieldSample(**{k: v.reshape(shape + v.shape[1:]) for k, v in out.items()})
 
@@ -235,6 +241,11 @@ class VectorField:
         """Sec. III item 3: among equally close candidates, the one closest to ``prev``."""
         rows, slots = np.nonzero(proj["tied"] & proj["ambiguous"][:, None])
         s = proj["candidates_s"][rows, slots]
+        cont = np.flatnonzero(proj["continuum"])
+        if cont.size:  # a continuum of closest points: its coarse samples are candidates
+            r_c, s_c = _continuum_samples(self.curve, X[cont], t, proj["distance"][cont], self.tie_tolerance)
+            rows = np.concatenate([rows, cont[r_c]])
+            s = np.concatenate([s, s_c])
         Xr = X[rows]
         D = self.curve.difference(Xr, self.curve._r(s, t))
         ends = self._endpoint_mask(s)
@@ -440,6 +451,16 @@ class VectorField:
         psi = self._sample(Xs, t, None)["psi"].reshape(N, 2, n, n)
         # psi[:, 0, j, :] = Psi(x + h e_j); entry [i, j] is dPsi_i/dx_j.
         return np.swapaxes((psi[:, 0] - psi[:, 1]) / (2.0 * h), 1, 2)
+
+
+def _continuum_samples(curve, X, t, D, tie_tolerance):
+    """Coarse samples ``(row, s)`` as close as ``D`` to each row of X (a continuum of closest points)."""
+    _, _, spacing, scale = _coarse_geometry(curve, t)
+    grid, pts = curve._coarse(t)
+    d = np.linalg.norm(curve.difference(X[:, None, :], pts[None, :, :]), axis=-1)
+    level = D + np.maximum(tie_tolerance * np.maximum(D, scale), FLAT_TOL * scale)
+    rows, k = np.nonzero(d <= level[:, None])
+    return rows, grid[k]
 
 
 def _positive_root(a, b, c):

@@ -174,7 +174,13 @@ class CustomGain(Gain):
     def __post_init__(self):
         if not callable(self.function):
             raise TypeError(f"function must be callable, got {type(self.function).__name__}")
-        g = np.asarray(self.function(_CHECK_GRID.copy()), dtype=np.float64)
+        try:
+            g = np.asarray(self.function(_CHECK_GRID.copy()), dtype=np.float64)
+        except Exception as exc:  # the user's code: report what it must accept
+            raise TypeError(
+                "function must be vectorized: G(D) is called with a numpy array of distances, "
+                f"and calling it with one raised {type(exc).__name__}: {exc}"
+            ) from exc
         if g.shape != _CHECK_GRID.shape:
             raise ValueError(
                 f"function must be vectorized: G(D) for D of shape {_CHECK_GRID.shape} "

@@ -15,9 +15,11 @@ Two stages, as in Sec. VI-A, made robust:
 
 Ties (points not in U, Def. 2): a candidate whose distance is within
 ``tie_tolerance * max(D, scale)`` of the best and whose closest point lies more than one
-sample spacing away from the best one makes the point ``ambiguous``; so does a closed
-curve all of whose samples are within that tolerance of the best distance (the centre
-of a circle). On a torus (``periods``), differences are taken to the nearest replica
+sample spacing away from the best one makes the point ``ambiguous``; so does a
+continuum of closest points: a closed curve all of whose samples are within that
+tolerance of the best distance (the centre of a circle), or three or more samples
+within ``FLAT_TOL`` times the curve's size of each other's distance (the centre of a
+circular arc, e.g. of a rounded corner). On a torus (``periods``), differences are taken to the nearest replica
 (eqs. 58-63).
 """
 
@@ -34,6 +36,7 @@ __all__ = ["Projection", "closest_point"]
 
 REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 - s0
 MAX_REFINE_ITER = 100  # cap of the refinement loop (Newton needs 3-6; bisection alone ~40)
+FLAT_TOL = 1e-9  # samples this close in distance (relative to the curve's size) are "equally close"
 CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
 
 
@@ -60,6 +63,9 @@ class Projection:
     tied : ndarray of bool, shape B + (K,)
         The candidates equally close as the best one and separate from it (slot 0 is
         the best itself and is always True).
+    continuum : ndarray of bool, shape B
+        A continuum of closest points: the whole closed curve equally close (the centre
+        of a circle), or an arc of it (the centre of a circular arc).
     """
 
     s: np.ndarray
@@ -71,6 +77,7 @@ class Projection:
     candidates_s: np.ndarray
     candidates_distance: np.ndarray
     tied: np.ndarray
+    continuum: np.ndarray
 
 
 def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-8,
@@ -153,14 +160,17 @@ def _squared_distances(curve: Curve, X: np.ndarray, pts: np.ndarray) -> np.ndarr
     return np.einsum("ikj,ikj->ik", diff, diff)
 
 
-def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int):
-    """Coarse stage: indices ``(N, K)`` of candidate samples, validity mask, max distance."""
+def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int, flat_tol: float):
+    """Coarse stage: candidate sample indices ``(N, K)``, their validity, the smallest and
+    largest sampled distances, and whether three or more samples are within ``flat_tol``
+    of the smallest (a continuum of closest points: an arc centred on x)."""
     N, m = X.shape[0], pts.shape[0]
     K = min(K, m)
     idx = np.zeros((N, K), dtype=np.int64)
     valid = np.zeros((N, K), dtype=bool)
     dmax = np.zeros(N)
     dmin = np.zeros(N)
+    flat = np.zeros(N, dtype=bool)
     rows = max(1, CHUNK_ELEMENTS // max(1, m * (curve.dim if curve.periods else 1)))
     for lo in range(0, N, rows):
         hi = min(N, lo + rows)
@@ -191,7 +201,8 @@ def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: 
         valid[lo + cr[keep], rank[keep]] = True
         dmax[lo:hi] = np.sqrt(d2.max(axis=1))
         dmin[lo:hi] = lo_d
-    return idx, valid, dmin, dmax
+        flat[lo:hi] = np.count_nonzero(d2 <= ((lo_d + flat_tol) ** 2)[:, None], axis=1) >= 3
+    return idx, valid, dmin, dmax, flat
 
 
 def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float) -> np.ndarray:
@@ -242,7 +253,7 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
         aj = np.where(g <= 0.0, cj, aj)
         with np.errstate(divide="ignore", invalid="ignore"):
             newton = cj - g / gp
-        ok = (gp > 0.0) & (newton > aj) & (newton < bj)
+        ok = (gp > 0.0) & (newton >= aj) & (newton <= bj)
         nxt = np.where(ok, newton, 0.5 * (aj + bj))
         done = (g == 0.0) | (ok & (np.abs(nxt - cj) <= tol)) | (bj - aj <= tol)
         a[live], b[live] = aj, bj
@@ -266,7 +277,7 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     m = grid.shape[0]
     # Arcs between samples are a little longer than chords; ties up to tie_atol must be seen.
     margin = 1.25 * spacing + tie_atol
-    idx, valid, dmin, dmax = _candidates(curve, X, pts, margin, K)
+    idx, valid, dmin, dmax, flat = _candidates(curve, X, pts, margin, K, FLAT_TOL * scale)
     K = idx.shape[1]
 
     rows, slots = np.nonzero(valid)
@@ -308,6 +319,10 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     d_best = np.linalg.norm(D_best, axis=-1)
     level = _tie_level(d_best, scale, tie_tolerance, tie_atol)
     tied = _ties(curve, t, cand_s, cand_d, present, level, spacing)
+    # A continuum of closest points: every sample of a closed curve within the tie level
+    # (the centre of a circle), or three samples as close as each other up to round-off
+    # (the centre of a circular arc, a focal point of the curve).
+    continuum = (curve.closed & (dmax <= level)) | flat
 
     ends = np.zeros(N, dtype=bool)
     if not curve.closed:
@@ -318,7 +333,8 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
         point=X - D_best,
         distance_vector=D_best,
         distance=d_best,
-        ambiguous=tied[:, 1:].any(axis=1) | (curve.closed & (dmax <= level)),
+        ambiguous=tied[:, 1:].any(axis=1) | continuum,
+        continuum=continuum,
         at_endpoint=ends,
         candidates_s=cand_s,
         candidates_distance=cand_d,
