@@ -1,0 +1,604 @@
+"""The integrator robot of Sec. IV: ``x' = Psi(x, t) + delta_u(t)`` in any dimension ``n``.
+
+:func:`simulate_integrator` runs the perturbed single integrator under the field of
+eq. (25) and returns an :class:`IntegratorResult`: the trajectory, the distance to the
+curve, the command, the disturbance, and the paper's guarantees for the run (the
+radius of the tube of eq. 32 and the entry time of eq. 37), with a status that says
+how the run ended and whether the paper's assumptions held.
+"""
+
+from __future__ import annotations
+
+import copy
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import integrate
+
+from .. import analysis
+from .._validate import as_choice, as_int, as_nonnegative, as_points, as_positive, as_time
+from ..errors import AssumptionError
+from ..field import FieldSample, VectorField
+from .disturbances import Disturbance, NoDisturbance
+from .result import SimulationResult
+
+__all__ = ["simulate_integrator", "IntegratorResult", "METHODS"]
+
+#: Valid values of ``method``: fixed-step RK4, or one of scipy's ODE solvers.
+METHODS = ("rk4", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+_SCIPY_SOLVERS = {
+    "RK45": integrate.RK45,
+    "RK23": integrate.RK23,
+    "DOP853": integrate.DOP853,
+    "Radau": integrate.Radau,
+    "BDF": integrate.BDF,
+    "LSODA": integrate.LSODA,
+}
+
+# A tube inferred from a model's max_norm uses Delta_u = (1 + margin) max_norm: Prop. 3
+# needs |delta_u| < Delta_u strictly, and ConstantBias / Adversarial attain max_norm.
+_INFER_MARGIN = 1e-6
+# Times at which the curve's local speed v_m is sampled when it is not given.
+_VM_TIMES = 33
+# |x| beyond this many times the problem's scale counts as divergence.
+_HUGE = 1e9
+
+
+@dataclass(frozen=True)
+class IntegratorResult(SimulationResult):
+    """A run of the integrator robot ``x' = Psi(x, t) + delta_u`` (Sec. IV).
+
+    Attributes
+    ----------
+    t, x, distance, command, status, message
+        As in :class:`~curvefield.sim.result.SimulationResult`; ``command[k]`` is
+        ``Psi(x_k, t_k)``, without the disturbance.
+    disturbance : ndarray (T, n)
+        ``delta_u`` at ``t_k``; with ``method='rk4'`` it is the value held over
+        ``[t_k, t_k + dt)``.
+    feedforward_norm : ndarray (T,)
+        ``|Psi_T(x_k, t_k)|`` (eq. 21), bounded by ``v_m`` (Assumption 3).
+    eta : ndarray (T,)
+        The scaling ``eta`` of eq. (24), in ``[v_r - v_m, v_r + v_m]`` (Lemma 6).
+    tube_radius : float or None
+        ``G^-1(Delta_u / (v_r - v_m))`` (eq. 32), the radius of the invariant tube; None
+        when no ``Delta_u`` is known or Assumption 3 or 5 fails.
+    entered_tube_at : float or None
+        The first recorded time from which ``D < tube_radius`` until the end of the run;
+        None when the run does not end inside the tube (or there is no tube).
+    predicted_entry_time : float or None
+        ``t0 + D0 / (Delta_u - max|delta_u|)`` (eq. 37) with the largest recorded
+        disturbance norm; None when there is no tube or ``max|delta_u| >= Delta_u``.
+    delta_u : float or None
+        The bound ``Delta_u`` used (given, or inferred from the model's ``max_norm``).
+    v_m : float
+        The curve's local speed used for the tube (Assumption 3, eq. 8).
+    """
+
+    disturbance: np.ndarray
+    feedforward_norm: np.ndarray
+    eta: np.ndarray
+    tube_radius: float | None
+    entered_tube_at: float | None
+    predicted_entry_time: float | None
+    delta_u: float | None
+    v_m: float
+
+    def plot(self, ax=None, bound: float | None = None):
+        """Plot ``D(t)`` and the tube radius (or ``bound``); returns the axes."""
+        return super().plot(ax=ax, bound=self.tube_radius if bound is None else bound)
+
+
+class _Diverged(Exception):
+    """Raised inside the adaptive solver's right-hand side when the state blows up."""
+
+
+class _EndReached(Exception):
+    """Raised inside the adaptive solver's right-hand side past the end of an open curve."""
+
+
+def simulate_integrator(field: VectorField, x0, duration: float, *, dt: float = 0.01, method: str = "rk4",
+                        disturbance: Disturbance | None = None, seed=None, t0: float = 0.0,
+                        delta_u: float | None = None, v_m: float | None = None, max_steps: int = 1_000_000,
+                        rtol: float = 1e-6, atol: float = 1e-9):
+    """Simulate the integrator robot ``x' = Psi(x, t) + delta_u(t)`` (Sec. IV, Prop. 3).
+
+    Parameters
+    ----------
+    field : VectorField
+        The field ``Psi`` of eq. (25); its space has dimension ``n = field.curve.dim``.
+    x0 : array_like, shape (n,) or (B, n)
+        Initial position, or the initial positions of ``B`` robots simulated together
+        (one batched field evaluation per RK4 stage for all of them).
+    duration : float
+        Length of the run, seconds, > 0. The run covers ``[t0, t0 + duration]``.
+    dt : float
+        Time step of ``'rk4'`` (the last step is shortened to end at ``t0 + duration``),
+        and the sampling interval of the recorded output for the adaptive methods.
+    method : str
+        ``'rk4'``: classical fixed-step Runge-Kutta, one field evaluation per stage; the
+        disturbance is drawn once per step, at its start, and held constant over the
+        step (a zero-order hold, so each step integrates ``x' = Psi + delta_k`` exactly
+        as RK4 integrates any smooth ODE). One of ``'RK45'``, ``'RK23'``, ``'DOP853'``,
+        ``'Radau'``, ``'BDF'``, ``'LSODA'``: scipy's adaptive solver of that name, its
+        dense output sampled every ``dt``; the disturbance must then be a function of
+        ``(t, x)`` (not ``random``), and batches are run robot by robot.
+    disturbance : Disturbance, optional
+        The disturbance model (:mod:`curvefield.sim.disturbances`); default none.
+    seed : None, int >= 0 or numpy.random.SeedSequence
+        Seed of the random disturbances. Robot ``i`` draws from its own generator
+        ``default_rng(SeedSequence(seed).spawn(B)[i])``: the same seed gives bit-identical
+        runs, and robot 0 of a batch draws what a single robot with that seed draws.
+    t0 : float
+        Initial time.
+    delta_u : float, optional
+        The bound ``Delta_u`` of Prop. 3 (``|delta_u| < Delta_u``), >= 0 and at least the
+        model's ``max_norm``. Default: ``(1 + 1e-6) * disturbance.max_norm`` (the margin
+        makes the inequality strict for models that attain their max), or no tube when
+        there is no disturbance.
+    v_m : float, optional
+        The curve's local speed (Assumption 3). Default: :func:`analysis.local_speed`
+        over 33 times spread over the run (0 for a static curve). Either way the largest
+        ``|Psi_T|`` seen along the run is a lower bound and is used if larger.
+    max_steps : int
+        Cap on the number of RK4 steps; for the adaptive methods, on the number of solver
+        steps and on the number of recorded output intervals. Reaching it ends the run
+        with status ``'step limit'``.
+    rtol, atol : float
+        Tolerances of the adaptive methods (ignored by ``'rk4'``).
+
+    Returns
+    -------
+    IntegratorResult, or tuple of IntegratorResult
+        One result for ``x0`` of shape ``(n,)``; a tuple of ``B`` results, one per robot,
+        for ``x0`` of shape ``(B, n)``. ``status`` is one of
+
+        - ``'success'``: ran to ``t0 + duration``, assumptions held;
+        - ``'end reached'``: the closest point reached the final endpoint of an open
+          curve (``FieldSample.at_end``); the run stops at that sample;
+        - ``'infeasible'``: Assumption 3 fails (the curve outruns the robot: the field
+          raised :class:`~curvefield.errors.AssumptionError`, which stops the run at the
+          last state it could evaluate, or it saturated the command, or ``v_m >= v_r``)
+          or Assumption 5 fails (``Delta_u >= v_r - v_m``: no tube is guaranteed);
+        - ``'diverged'``: the state became non-finite or huge (or the adaptive solver
+          failed);
+        - ``'step limit'``: ``max_steps`` steps were taken before ``t0 + duration``.
+
+        The message says why, and names the assumption that fails.
+
+    Raises
+    ------
+    TypeError, ValueError
+        On invalid input; the message names the argument.
+
+    Notes
+    -----
+    Assumptions 3 and 5 are checked with ``v_m`` and ``Delta_u`` known before the run
+    (they do not depend on the trajectory), but a run whose assumptions fail is still
+    simulated while the field can be evaluated: the trajectory shows what happens, and
+    the status says ``'infeasible'``. When the very first evaluation raises, the single
+    recorded sample carries the saturated command ``v_r Psi_T / |Psi_T|`` of
+    ``on_fast_curve='saturate'``.
+
+    With ``'rk4'``, the field is evaluated with each robot's last command as ``prev``: at
+    a point with several closest points (not in U, Def. 2) it follows the candidate
+    closest to the current motion (Sec. III, item 3). An open curve's run stops at the
+    start of the step in which the closest point reaches the final endpoint (at a step
+    start or at a stage: the field turns around there, and a step across the turn would
+    stall), so the last state is within about ``(v_r + max|delta_u|) dt`` of the end.
+
+    Under Prop. 3 (static curve or not) ``D' <= -(v_r - v_m) G(D) + |delta_u|``
+    (eqs. 31, 34): without disturbance ``D`` converges to 0; with ``|delta_u| < Delta_u <
+    v_r - v_m`` it enters the tube ``D < G^-1(Delta_u / (v_r - v_m))`` (eq. 32) before
+    the time of eq. (37) and stays there. The checks are continuous-time statements; the
+    RK4 recording samples them every ``dt``.
+
+    Examples
+    --------
+    >>> from curvefield import VectorField, ArctanGain
+    >>> from curvefield.curves import circle
+    >>> from curvefield.sim import BoundedRandom
+    >>> f = VectorField(circle(2.0), v_r=1.0, gain=ArctanGain(2.0))
+    >>> res = simulate_integrator(f, [4.0, 0.0], 1.0, dt=0.1, disturbance=BoundedRandom(0.3), seed=1)
+    >>> res.status, res.x.shape, float(res.t[-1])
+    ('success', (11, 2), 1.0)
+    >>> round(res.tube_radius, 4)  # tan(pi/2 * 0.3) / 2, eq. (53)
+    0.2548
+    """
+    if not isinstance(field, VectorField):
+        raise TypeError(f"field must be a VectorField, got {type(field).__name__}")
+    n = field.curve.dim
+    X0 = as_points(x0, n, "x0")
+    if X0.ndim not in (1, 2):
+        raise ValueError(f"x0 must have shape ({n},) or (B, {n}), got shape {X0.shape}")
+    single = X0.ndim == 1
+    X0 = np.atleast_2d(X0)
+    if X0.shape[0] < 1:
+        raise ValueError(f"x0 must hold at least one robot, got shape {X0.shape}")
+    duration = as_positive(duration, "duration")
+    dt = as_positive(dt, "dt")
+    method = as_choice(method, "method", METHODS)
+    t0 = as_time(t0, "t0")
+    max_steps = as_int(max_steps, "max_steps", minimum=1)
+    rtol = as_positive(rtol, "rtol")
+    atol = as_positive(atol, "atol")
+    if disturbance is None:
+        disturbance = NoDisturbance()
+    if not isinstance(disturbance, Disturbance):
+        raise TypeError(
+            "disturbance must be a Disturbance (NoDisturbance, BoundedRandom, ConstantBias, "
+            f"Adversarial, ...) or None, got {type(disturbance).__name__}"
+        )
+    if disturbance.dim is not None and disturbance.dim != n:
+        raise ValueError(
+            f"disturbance has dimension {disturbance.dim}, but the curve's dimension is {n}"
+        )
+    max_norm = float(disturbance.max_norm)
+    if method != "rk4" and disturbance.random:
+        raise ValueError(
+            f"disturbance {type(disturbance).__name__} is random, which method={method!r} cannot "
+            "integrate: an adaptive solver evaluates the right-hand side at trial points and "
+            "rejects steps, so it needs a function of (t, x); a value redrawn at every call "
+            "makes its error control meaningless. Use method='rk4' (the disturbance is held "
+            "over each step), or a deterministic model"
+        )
+    if delta_u is not None:
+        delta_u = as_nonnegative(delta_u, "delta_u")
+        if delta_u < max_norm:
+            raise ValueError(
+                f"delta_u = {delta_u} must be >= the disturbance's max_norm = {max_norm}: "
+                "Prop. 3 needs |delta_u| < Delta_u"
+            )
+    elif max_norm > 0.0:
+        delta_u = (1.0 + _INFER_MARGIN) * max_norm
+    rngs = _generators(seed, X0.shape[0])  # validates seed even when no model draws from it
+    if v_m is not None:
+        v_m = as_nonnegative(v_m, "v_m")
+    elif field.curve.is_static:
+        v_m = 0.0
+    else:
+        v_m = analysis.local_speed(field.curve, np.linspace(t0, t0 + duration, _VM_TIMES))
+
+    times, N = _time_grid(t0, duration, dt, max_steps)
+    scale = max(1.0, float(np.max(np.abs(X0))), float(np.max(np.abs(field.curve._coarse(t0)[1]))),
+                field.v_r * duration)
+    limit = _HUGE * scale
+    if method == "rk4":
+        runs = _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit)
+    else:
+        runs = [_run_adaptive(field, X0[i], times, N, _SCIPY_SOLVERS[method], disturbance, rtol, atol,
+                              max_steps, limit, dt)
+                for i in range(X0.shape[0])]
+    results = tuple(_finish(field, run, delta_u, v_m) for run in runs)
+    return results[0] if single else results
+
+
+# ----- input helpers -----
+def _generators(seed, B):
+    """One generator per robot, ``default_rng(SeedSequence(seed).spawn(B)[i])``."""
+    if seed is None or isinstance(seed, np.random.SeedSequence):
+        root = seed if seed is not None else np.random.SeedSequence()
+    elif isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed must be None, an integer >= 0 or a numpy SeedSequence, got {type(seed).__name__}")
+    elif seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    else:
+        root = np.random.SeedSequence(int(seed))
+    # The children root.spawn(B) would give, built without mutating a caller's SeedSequence.
+    return [np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (i,),
+                                                         pool_size=root.pool_size))
+            for i in range(B)]
+
+
+def _time_grid(t0, duration, dt, cap):
+    """``t0 + k dt`` up to ``t0 + duration``, at most ``cap + 1`` of them, and the full count.
+
+    The last interval is shortened, or, when the remainder is below ``1e-6 dt``, the last
+    full one is lengthened by it (no tiny step). Returns ``(times, N)`` with ``N`` the
+    number of intervals of the full grid; ``times`` holds ``min(N, cap) + 1`` times.
+    """
+    N = max(1, int(np.ceil(duration / dt - 1e-6)))
+    times = t0 + dt * np.arange(min(N, cap) + 1, dtype=np.float64)
+    if N <= cap:
+        times[-1] = t0 + duration
+    return times, N
+
+
+def _saturating(field):
+    """A copy of ``field`` that saturates instead of raising where Assumption 3 fails."""
+    other = copy.copy(field)
+    other.on_fast_curve = "saturate"
+    return other
+
+
+# ----- the records of one robot -----
+class _Record:
+    """Growing arrays for one robot (internal; preallocated to the planned length)."""
+
+    def __init__(self, T, n):
+        self.t = np.empty(T)
+        self.x = np.empty((T, n))
+        self.distance = np.empty(T)
+        self.command = np.empty((T, n))
+        self.disturbance = np.empty((T, n))
+        self.ff = np.empty(T)
+        self.eta = np.empty(T)
+        self.length = 0
+        self.saturated = 0
+        self.end = None  # (status, message) set when the run of this robot stops
+
+    def add(self, t, x, S: FieldSample, i, d):
+        k = self.length
+        self.t[k] = t
+        self.x[k] = x
+        self.distance[k] = S.distance[i]
+        self.command[k] = S.psi[i]
+        self.disturbance[k] = d
+        self.ff[k] = np.linalg.norm(S.feedforward[i])
+        self.eta[k] = S.eta[i]
+        self.saturated += int(S.saturated[i])
+        self.length = k + 1
+
+    def stop(self, status, message):
+        if self.end is None:
+            self.end = (status, message)
+
+
+def _evaluate(field, X, t, prev):
+    """The field at ``X (A, n)``; rows where it raises AssumptionError are dropped.
+
+    ``prev (A, n)`` (or None) is the last command of each robot: at a point with several
+    closest points the field picks the candidate closest to it (Sec. III, item 3).
+    Returns ``(sample over the kept rows or None, kept mask (A,), {row: message})``.
+    """
+    try:
+        return field.evaluate(X, t, prev=prev), np.ones(X.shape[0], dtype=bool), {}
+    except AssumptionError as exc:
+        if X.shape[0] == 1:
+            return None, np.zeros(1, dtype=bool), {0: str(exc)}
+    parts, ok, msgs = [], np.zeros(X.shape[0], dtype=bool), {}
+    for i in range(X.shape[0]):  # find the robots where the curve is too fast
+        try:
+            parts.append(field.evaluate(X[i:i + 1], t, prev=None if prev is None else prev[i:i + 1]))
+            ok[i] = True
+        except AssumptionError as exc:
+            msgs[i] = str(exc)
+    if not parts:
+        return None, ok, msgs
+    return FieldSample(**{k: np.concatenate([getattr(p, k) for p in parts])
+                          for k in FieldSample.__dataclass_fields__}), ok, msgs
+
+
+def _draw(disturbance, t, X, S, rows, rngs):
+    """Disturbances of the robots ``rows`` at ``X (A, n)``: one call, or one per robot if random."""
+    if not disturbance.random:
+        return np.asarray(disturbance.sample(t, X, S, None), dtype=np.float64).reshape(X.shape)
+    out = np.empty_like(X)
+    for j, i in enumerate(rows):
+        Sj = FieldSample(**{k: getattr(S, k)[j] for k in FieldSample.__dataclass_fields__})
+        out[j] = disturbance.sample(t, X[j], Sj, rngs[i])
+    return out
+
+
+def _record_failed(field, rec, t, x, disturbance, rng, message):
+    """Record a state whose evaluation raised, with the saturated command, and stop.
+
+    The state ``x`` was reached, so it belongs to the trajectory; its command is the one
+    ``on_fast_curve='saturate'`` would give, ``v_r Psi_T / |Psi_T|``.
+    """
+    S = _saturating(field).evaluate(x[None], t)
+    d = _draw(disturbance, t, x[None], S, [0], [rng])[0]
+    rec.add(t, x, S, 0, d)
+    rec.stop("infeasible", f"stopped at t = {t:.6g}: {message}")
+
+
+def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
+    """Classical RK4 with the disturbance held over each step, all robots batched."""
+    B, n = X0.shape
+    steps = times.shape[0] - 1  # min(N, max_steps)
+    recs = [_Record(steps + 1, n) for _ in range(B)]
+    x = X0.copy()
+    last = np.zeros((B, n))  # each robot's last command, for the choice at points not in U
+    active = np.arange(B)
+    for k in range(steps + 1):  # capped: at most `steps` RK4 steps
+        if active.size == 0:
+            break
+        tk = times[k]
+        S, ok, msgs = _evaluate(field, x[active], tk, None if k == 0 else last[active])
+        for j in np.flatnonzero(~ok):
+            i = active[j]
+            _record_failed(field, recs[i], tk, x[i], disturbance, rngs[i], msgs[j])
+        active = active[ok]
+        if active.size == 0:
+            break
+        d = _draw(disturbance, tk, x[active], S, active, rngs)
+        for j, i in enumerate(active):
+            recs[i].add(tk, x[i], S, j, d[j])
+        last[active] = S.psi
+        ended = S.at_end
+        for i in active[ended]:
+            recs[i].stop("end reached", f"the closest point reached the end of the curve at t = {tk:.6g}")
+        if k == N:
+            for i in active[~ended]:
+                recs[i].stop("success", f"reached the final time t = {tk:.6g}")
+            break
+        if k == steps:
+            for i in active[~ended]:
+                recs[i].stop("step limit", f"max_steps = {max_steps} steps taken at t = {tk:.6g}, "
+                                           "before the final time")
+            break
+        rows = active[~ended]
+        if rows.size == 0:
+            break
+        h = times[k + 1] - tk
+        d = d[~ended]
+        xs = x[rows]
+        k1 = S.psi[~ended] + d
+        slopes = [k1]
+        for c, stage_t in ((0.5, tk + 0.5 * h), (0.5, tk + 0.5 * h), (1.0, tk + h)):
+            Sc, okc, msgc = _evaluate(field, xs + (c * h) * slopes[-1], stage_t, slopes[0] - d)
+            for j in np.flatnonzero(~okc):
+                recs[rows[j]].stop("infeasible", f"stopped at t = {tk:.6g} (a step to {tk + h:.6g} "
+                                                 f"could not be evaluated): {msgc[j]}")
+            rows, xs, d = rows[okc], xs[okc], d[okc]
+            slopes = [s[okc] for s in slopes]
+            if rows.size == 0:
+                break
+            # A stage past the final endpoint: the field turns around there, and RK4's
+            # stages straddling the turn would stall the robot short of the end.
+            for i in rows[Sc.at_end]:
+                recs[i].stop("end reached", f"the end of the curve is reached in the step from t = {tk:.6g} "
+                                            f"to {tk + h:.6g}; stopped at t = {tk:.6g}")
+            keep = ~Sc.at_end
+            rows, xs, d = rows[keep], xs[keep], d[keep]
+            slopes = [s[keep] for s in slopes] + [Sc.psi[keep] + d]
+            if rows.size == 0:
+                break
+        if rows.size == 0:
+            active = rows
+            continue
+        k1, k2, k3, k4 = slopes
+        x_new = xs + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        bad = ~np.all(np.isfinite(x_new), axis=1) | (np.max(np.abs(x_new), axis=1) > limit)
+        for i in rows[bad]:
+            recs[i].stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) "
+                                     f"in the step from t = {tk:.6g}")
+        x[rows[~bad]] = x_new[~bad]
+        active = rows[~bad]
+    return recs
+
+
+def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, max_steps, limit, dt):
+    """One robot with a scipy solver stepped by hand, its dense output sampled at ``times``.
+
+    Stepping the solver (the engine of ``solve_ivp``) rather than calling ``solve_ivp``
+    keeps the trajectory computed so far when the field raises, caps the steps, and
+    stops at the end of an open curve: when a trial point of a step lies past the final
+    endpoint, the solver is restarted from its last state with steps of at most ``dt``,
+    and the run stops when that happens again (the end is then less than a step away).
+    """
+    n = x0.shape[0]
+    T = times.shape[0]
+    rec = _Record(T, n)
+
+    def record(k, x):
+        try:
+            S = field.evaluate(x, times[k])
+        except AssumptionError as exc:
+            if k == 0:
+                _record_failed(field, rec, times[0], x, disturbance, None, str(exc))
+            else:
+                rec.stop("infeasible", f"stopped at t = {rec.t[rec.length - 1]:.6g}: {exc}")
+            return False
+        d = np.asarray(disturbance.sample(times[k], x, S, None), dtype=np.float64).reshape(n)
+        rec.add(times[k], x, _as_batch(S), 0, d)
+        if S.at_end:
+            rec.stop("end reached", f"the closest point reached the end of the curve at t = {times[k]:.6g}")
+            return False
+        return True
+
+    def rhs(t, y):
+        if not (np.all(np.isfinite(y)) and np.max(np.abs(y)) <= limit):
+            raise _Diverged
+        S = field.evaluate(y, t)
+        if S.at_end:
+            raise _EndReached
+        return S.psi + disturbance.sample(t, y, S, None)
+
+    def stopped(exc, t):
+        last = rec.t[rec.length - 1]
+        if isinstance(exc, AssumptionError):
+            rec.stop("infeasible", f"stopped at t = {last:.6g}: {exc}")
+        elif isinstance(exc, _Diverged):
+            rec.stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) after t = {t:.6g}")
+        else:
+            rec.stop("end reached", f"the end of the curve is reached within a step of t = {t:.6g}; "
+                                    f"stopped at t = {last:.6g}")
+        return rec
+
+    if not record(0, x0):
+        return rec
+    solver = solver_class(rhs, times[0], x0, times[-1], rtol=rtol, atol=atol)
+    fine = False  # restarted with steps <= dt after a trial point passed the end
+    k = 1
+    for _ in range(max_steps):  # capped
+        try:
+            message = solver.step()
+        except (AssumptionError, _Diverged) as exc:
+            return stopped(exc, solver.t)
+        except _EndReached as exc:
+            if fine:
+                return stopped(exc, solver.t)
+            fine = True
+            try:
+                solver = solver_class(rhs, solver.t, solver.y, times[-1], rtol=rtol, atol=atol, max_step=dt)
+            except (AssumptionError, _Diverged, _EndReached) as exc2:
+                return stopped(exc2, solver.t)
+            continue
+        if solver.status == "failed":
+            rec.stop("diverged", f"the {solver_class.__name__} solver failed at t = {solver.t:.6g}: {message}")
+            return rec
+        sol = solver.dense_output()
+        while k < T and times[k] <= solver.t:
+            if not record(k, np.asarray(sol(times[k]), dtype=np.float64)):
+                return rec
+            k += 1
+        if solver.status == "finished":
+            if N > T - 1:
+                rec.stop("step limit", f"max_steps = {max_steps} output intervals recorded at "
+                                       f"t = {times[-1]:.6g}, before the final time")
+            else:
+                rec.stop("success", f"reached the final time t = {times[-1]:.6g}")
+            return rec
+    rec.stop("step limit", f"max_steps = {max_steps} solver steps taken at t = {solver.t:.6g}, "
+                           "before the final time")
+    return rec
+
+
+def _as_batch(S):
+    """A FieldSample of one point with a leading axis of length 1."""
+    return FieldSample(**{k: np.asarray(getattr(S, k))[None] for k in FieldSample.__dataclass_fields__})
+
+
+# ----- the paper's guarantees for a finished run -----
+def _finish(field, rec, delta_u, v_m_given):
+    L = rec.length
+    t, x, D = rec.t[:L].copy(), rec.x[:L].copy(), rec.distance[:L].copy()
+    ff = rec.ff[:L].copy()
+    dist = rec.disturbance[:L].copy()
+    status, message = rec.end
+    notes = []
+    v_m = max(v_m_given, float(np.max(ff)))
+    if rec.saturated:
+        notes.append(f"the curve outran the robot at {rec.saturated} sample(s): the command was saturated "
+                     "(Assumption 3, eq. 8, fails)")
+    if not v_m < field.v_r:
+        notes.append(f"the curve's local speed v_m = {v_m:.6g} reaches v_r = {field.v_r:.6g} "
+                     "(Assumption 3, eq. 8, fails)")
+    tube = entered = predicted = None
+    if delta_u is not None and v_m < field.v_r:
+        try:
+            tube = analysis.ultimate_bound(field.gain, field.v_r, v_m, delta_u)
+        except AssumptionError as exc:
+            notes.append(str(exc))
+    if tube is not None:
+        outside = np.flatnonzero(D >= tube)
+        if outside.size == 0:
+            entered = float(t[0])
+        elif outside[-1] < L - 1:
+            entered = float(t[outside[-1] + 1])
+        worst = float(np.max(np.linalg.norm(dist, axis=-1)))
+        if delta_u > 0.0 and worst < delta_u:
+            predicted = analysis.entry_time(float(D[0]), float(t[0]), delta_u, worst)
+    if notes and status not in ("diverged", "infeasible"):
+        message = "; ".join(notes) + f"; the run: {message}"
+        status = "infeasible"
+    elif notes:
+        message = message + "; also: " + "; ".join(notes)
+    return IntegratorResult(
+        t=t, x=x, distance=D, command=rec.command[:L].copy(), status=status, message=message,
+        disturbance=dist, feedforward_norm=ff, eta=rec.eta[:L].copy(), tube_radius=tube,
+        entered_tube_at=entered, predicted_entry_time=predicted, delta_u=delta_u, v_m=v_m,
+    )

@@ -1,0 +1,62 @@
+"""The result object every simulation returns (DESIGN rule 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SimulationResult", "STATUSES"]
+
+# What a run can end as. "success": ran to the final time; "end reached": the closest
+# point reached the final endpoint of an open curve; "infeasible": the task breaks an
+# assumption of the paper or a limit of the robot (see message); "diverged": the state
+# left the finite range; "step limit": the step cap was hit before the final time.
+STATUSES = ("success", "end reached", "infeasible", "diverged", "step limit")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A simulated run: times, states, distances to the curve and how it ended.
+
+    Attributes
+    ----------
+    t : ndarray (T,)
+        Times, seconds.
+    x : ndarray (T, n)
+        Positions (the field's space: task space, or joint space for an arm).
+    distance : ndarray (T,)
+        ``D(x(t), t)`` (eq. 4).
+    command : ndarray (T, n)
+        The field ``Psi(x(t), t)`` sent to the robot.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+        Why the run ended, in words.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    distance: np.ndarray
+    command: np.ndarray
+    status: str
+    message: str
+
+    @property
+    def success(self) -> bool:
+        """True when the run ended as planned ("success" or "end reached")."""
+        return self.status in ("success", "end reached")
+
+    def plot(self, ax=None, bound: float | None = None):
+        """Plot ``D(t)`` (and a horizontal ``bound``, e.g. the tube radius); returns the axes."""
+        import matplotlib.pyplot as plt  # optional dependency: the 'plot' extra
+
+        if ax is None:
+            _, ax = plt.subplots()
+        ax.plot(self.t, self.distance, color="tab:blue", label="D(t)")
+        if bound is not None:
+            ax.axhline(bound, color="tab:red", label="tube radius (eq. 32)")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("distance to the curve")
+        ax.legend()
+        return ax
