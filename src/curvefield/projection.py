@@ -36,7 +36,7 @@ __all__ = ["Projection", "closest_point"]
 
 REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 - s0
 MAX_REFINE_ITER = 100  # cap of the refinement loop (Newton needs 3-6; bisection alone ~40)
-FLAT_TOL = 1e-9  # samples this close in distance (relative to the curve's size) are "equally close"
+FLAT_TOL = 1e-12  # samples this close in distance (relative to the curve's size) lie on an arc about x
 CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
 
 
@@ -201,8 +201,26 @@ def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: 
         valid[lo + cr[keep], rank[keep]] = True
         dmax[lo:hi] = np.sqrt(d2.max(axis=1))
         dmin[lo:hi] = lo_d
-        flat[lo:hi] = np.count_nonzero(d2 <= ((lo_d + flat_tol) ** 2)[:, None], axis=1) >= 3
+        flat[lo:hi] = _flat_minimum(curve, X[lo:hi], pts, d2, lo_d, flat_tol)
     return idx, valid, dmin, dmax, flat
+
+
+def _flat_minimum(curve, X, pts, d2, lo_d, flat_tol):
+    """Rows where three or more samples are within ``flat_tol`` of the nearest one.
+
+    That happens only where the curve has an arc of points equally close to x (x at the
+    centre of a circular arc). The distances are recomputed exactly for the few samples
+    near the minimum: the coarse stage's expanded form is too noisy at this tolerance.
+    """
+    near = d2 <= ((lo_d + 1e3 * flat_tol) ** 2)[:, None]
+    rows, cols = np.nonzero(near)
+    if rows.size == 0:
+        return np.zeros(X.shape[0], dtype=bool)
+    d = np.linalg.norm(curve.difference(X[rows], pts[cols]), axis=-1)
+    exact_min = np.full(X.shape[0], np.inf)
+    np.minimum.at(exact_min, rows, d)
+    within = d <= exact_min[rows] + flat_tol
+    return np.bincount(rows[within], minlength=X.shape[0]) >= 3
 
 
 def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float) -> np.ndarray:

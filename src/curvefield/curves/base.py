@@ -19,8 +19,9 @@ from .._validate import as_finite_array, as_time
 __all__ = ["Curve", "wrap_difference"]
 
 # Finite-difference steps, relative to the parameter range (s) or to max(1, |t|) (t):
-# cbrt(eps) balances truncation and rounding for first central differences, eps^(1/4)
-# for second ones (error ~1e-10 relative for smooth curves).
+# cbrt(eps) balances truncation and rounding for first central differences (error
+# ~1e-10 relative for smooth curves), eps^(1/4) for second ones (~1e-7: a second
+# difference cannot do better than ~sqrt(eps) in double precision).
 FD_STEP_FIRST = np.finfo(float).eps ** (1.0 / 3.0)
 FD_STEP_SECOND = np.finfo(float).eps ** 0.25
 
@@ -104,7 +105,8 @@ class Curve(ABC):
         """Map parameters into ``[s0, s1)`` for closed curves; clip for open ones."""
         s0, s1 = self.s_range
         if self.closed:
-            return s0 + np.mod(s - s0, s1 - s0)
+            w = s0 + np.mod(s - s0, s1 - s0)
+            return np.where(w >= s1, s0, w)  # mod of a tiny negative rounds up to s1
         return np.clip(s, s0, s1)
 
     def difference(self, x: np.ndarray, points: np.ndarray) -> np.ndarray:

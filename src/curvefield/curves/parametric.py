@@ -12,8 +12,10 @@ from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, wrap_difference
 
 __all__ = ["ParametricCurve"]
 
-# Times at which r is probed to decide whether it depends on t (see ``static``).
-_PROBE_TIMES = (0.0, 1.0, -7.25, 123.456)
+# Times at which r is probed to decide whether it depends on t (see ``static``):
+# 0, 1, and both signs from 1e-3 to 1e6 s at irregular values.
+_PROBE_TIMES = (0.0, 1.0) + tuple(float(v) for v in np.concatenate(
+    [np.geomspace(1.3e-3, 1.01e6, 7), -np.geomspace(2.7e-3, 0.97e6, 7)]))
 
 
 class ParametricCurve(Curve):
@@ -33,10 +35,11 @@ class ParametricCurve(Curve):
         Open curve: bounded, with endpoints ``r(s0)`` and ``r(s1)``.
     dr_ds, d2r_ds2, dr_dt : callable, optional
         Analytic derivatives with the signature of ``r``. When omitted they are taken by
-        central differences: step ``cbrt(eps) (s1 - s0)`` for ``dr/ds``,
-        ``eps^(1/4) (s1 - s0)`` for ``d2r/ds2``, ``cbrt(eps) max(1, |t|)`` for ``dr/dt``,
-        which gives about 1e-10 relative accuracy for smooth curves. The function must
-        then be defined slightly outside ``s_range`` (most formulas are).
+        central differences: step ``cbrt(eps) (s1 - s0)`` for ``dr/ds`` and
+        ``cbrt(eps) max(1, |t|)`` for ``dr/dt`` (about 1e-10 relative accuracy for smooth
+        curves), ``eps^(1/4) (s1 - s0)`` for ``d2r/ds2`` (about 1e-7; it enters only the
+        refinement's Newton steps, which are safeguarded, and the jacobian). The function
+        must then be defined slightly outside ``s_range`` (most formulas are).
     periods : sequence, optional
         Torus periods ``(T_1, ..., T_n)``, ``None`` for a coordinate that does not wrap
         (Appendix). A closed curve on the torus may end at ``r(s0) + k T``.
@@ -46,8 +49,10 @@ class ParametricCurve(Curve):
         closer than a few sample spacings to each other are told apart only if the
         samples see the gap.
     static : bool, optional
-        Whether ``r`` ignores ``t``. By default it is detected by comparing ``r`` at a
-        few times (a function that ignores ``t`` returns identical arrays).
+        Whether ``r`` ignores ``t``. By default it is detected by comparing ``r`` at 16
+        times spread over ``[-1e6, 1e6]`` (a function that ignores ``t`` returns identical
+        arrays). A curve that moves only during a short window of time can look static
+        to this probe: pass ``static=False`` for it.
 
     Raises
     ------

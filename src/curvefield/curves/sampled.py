@@ -50,7 +50,9 @@ class _Spline:
         self.offset = np.zeros(points.shape[1])
         if closed:
             self.offset = nodes[-1] - nodes[0]
-            spline = CubicSpline(u, nodes - np.outer(u, self.offset), bc_type="periodic")
+            fitted = nodes - np.outer(u, self.offset)
+            fitted[-1] = fitted[0]  # exact closure: (p0 + offset) - offset misses p0 by an ulp
+            spline = CubicSpline(u, fitted, bc_type="periodic")
         else:
             spline = CubicSpline(u, nodes, bc_type="not-a-knot" if points.shape[0] > 3 else "natural")
         self.closed = closed
