@@ -22,6 +22,13 @@ def _stack(*cols):
     return np.stack(np.broadcast_arrays(*cols), axis=-1)
 
 
+def _with_spec(curve: ParametricCurve, kind: str, *params) -> ParametricCurve:
+    """Tag a library curve with its formula's name and constants, so that a compiled
+    kernel can evaluate the same formula without calling back into Python."""
+    curve._kernel_spec = (kind, tuple(float(p) for p in params))
+    return curve
+
+
 def figure_eight(c1: float = 6.0, c2: float = 3.0, c3: float = 1.0, h0: float = 5.0) -> ParametricCurve:
     """The static figure-eight of eq. (54), in metres: ``[c1 cos s, c2 sin 2s, h0 + c3 sin s]``.
 
@@ -34,14 +41,14 @@ def figure_eight(c1: float = 6.0, c2: float = 3.0, c3: float = 1.0, h0: float = 
     """
     c1, c2, c3 = (as_positive(v, n) for v, n in ((c1, "c1"), (c2, "c2"), (c3, "c3")))
     h0 = float(as_finite_array(h0, "h0"))
-    return ParametricCurve(
+    return _with_spec(ParametricCurve(
         lambda s, t: _stack(c1 * np.cos(s), c2 * np.sin(2 * s), h0 + c3 * np.sin(s)),
         (0.0, TWO_PI),
         closed=True,
         dr_ds=lambda s, t: _stack(-c1 * np.sin(s), 2 * c2 * np.cos(2 * s), c3 * np.cos(s)),
         d2r_ds2=lambda s, t: _stack(-c1 * np.cos(s), -4 * c2 * np.sin(2 * s), -c3 * np.sin(s)),
         static=True,
-    )
+    ), "figure_eight", c1, c2, c3, h0)
 
 
 def deforming_saddle(c1: float = 5.0, c2: float = 5.0, c3: float = 3.5, omega1: float = 0.05,
@@ -82,7 +89,7 @@ def deforming_saddle(c1: float = 5.0, c2: float = 5.0, c3: float = 3.5, omega1: 
         z = -c3 * w2 * np.sin(w2 * t) * np.cos(s) ** 2
         return _stack(0.0 * s, 0.0 * s, z)
 
-    return ParametricCurve(
+    return _with_spec(ParametricCurve(
         lambda s, t: rotate(body(s, t), t),
         (0.0, TWO_PI),
         closed=True,
@@ -90,7 +97,7 @@ def deforming_saddle(c1: float = 5.0, c2: float = 5.0, c3: float = 3.5, omega1: 
         d2r_ds2=lambda s, t: rotate(body_ss(s, t), t),
         dr_dt=lambda s, t: rotate_rate(body(s, t), t) + rotate(body_t(s, t), t),
         static=False,
-    )
+    ), "deforming_saddle", c1, c2, c3, w1, w2, h0)
 
 
 def trefoil() -> ParametricCurve:
@@ -98,14 +105,14 @@ def trefoil() -> ParametricCurve:
 
     ``r(s) = [sin s + 2 sin 2s, cos s - 2 cos 2s, -sin 3s]``.
     """
-    return ParametricCurve(
+    return _with_spec(ParametricCurve(
         lambda s, t: _stack(np.sin(s) + 2 * np.sin(2 * s), np.cos(s) - 2 * np.cos(2 * s), -np.sin(3 * s)),
         (0.0, TWO_PI),
         closed=True,
         dr_ds=lambda s, t: _stack(np.cos(s) + 4 * np.cos(2 * s), -np.sin(s) + 4 * np.sin(2 * s), -3 * np.cos(3 * s)),
         d2r_ds2=lambda s, t: _stack(-np.sin(s) - 8 * np.sin(2 * s), -np.cos(s) + 8 * np.cos(2 * s), 9 * np.sin(3 * s)),
         static=True,
-    )
+    ), "trefoil")
 
 
 def _centre(center, name="center"):
@@ -127,12 +134,12 @@ def ellipse(a: float = 2.0, b: float = 1.0, center=(0.0, 0.0)) -> ParametricCurv
     def r(s, t):
         return c + _stack(a * np.cos(s), b * np.sin(s), *[0.0 * s + z for z in pad])
 
-    return ParametricCurve(
+    return _with_spec(ParametricCurve(
         r, (0.0, TWO_PI), closed=True,
         dr_ds=lambda s, t: _stack(-a * np.sin(s), b * np.cos(s), *[0.0 * s for _ in pad]),
         d2r_ds2=lambda s, t: _stack(-a * np.cos(s), -b * np.sin(s), *[0.0 * s for _ in pad]),
         static=True,
-    )
+    ), "ellipse", a, b, *c)
 
 
 def circle(radius: float = 1.0, center=(0.0, 0.0)) -> ParametricCurve:
@@ -156,12 +163,12 @@ def segment(start, end) -> ParametricCurve:
     d = q - p
     if not np.linalg.norm(d) > 0.0:
         raise ValueError("end must differ from start: a segment of zero length has no tangent")
-    return ParametricCurve(
+    return _with_spec(ParametricCurve(
         lambda s, t: p + s[:, None] * d, (0.0, 1.0), closed=False,
         dr_ds=lambda s, t: np.broadcast_to(d, (s.shape[0], d.shape[0])).copy(),
         d2r_ds2=lambda s, t: np.zeros((s.shape[0], d.shape[0])),
         samples=16, static=True,
-    )
+    ), "segment", *p, *q)
 
 
 def letter(ch: str, points: int = 1000) -> SampledCurve:
