@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ._validate import as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
@@ -174,6 +173,8 @@ def entry_time(D0: float, t0: float, delta_u: float, max_disturbance: float) -> 
 
 def _grid_resolution(P: np.ndarray) -> float:
     """Median distance from each point to its nearest other point."""
+    from scipy.spatial import cKDTree  # deferred: keeps `import curvefield` fast
+
     if P.shape[0] < 2:
         raise ValueError("points must hold at least 2 points to infer a resolution; pass tolerance")
     d, _ = cKDTree(P).query(P, k=2)

@@ -13,7 +13,6 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .._validate import as_finite_array, as_int, as_periods
 from ..errors import CurveEvaluationError, DegenerateCurveError
@@ -30,6 +29,8 @@ class _Spline:
     """
 
     def __init__(self, points: np.ndarray, closed: bool, periods, name: str):
+        from scipy.interpolate import CubicSpline  # deferred: keeps `import curvefield` fast
+
         steps = wrap_difference(points[1:] - points[:-1], periods)
         if closed:
             steps = np.vstack([steps, wrap_difference(points[:1] - points[-1:], periods)])
