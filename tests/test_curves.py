@@ -664,3 +664,15 @@ def test_time_varying_sampled_curve_bad_output_at_later_times():
         c.evaluate(0.5, 2.0)
     with pytest.raises(CurveEvaluationError, match=r"points\(t\) must keep dimension 2"):
         c.evaluate(0.5, 3.0)
+
+
+def test_closed_torus_curve_accepts_a_last_point_repeating_the_first_modulo_a_period():
+    """Appendix: on a torus, p_last = p_0 + k T closes the curve like p_last = p_0 does."""
+    th = np.linspace(0.0, TWO_PI, 50, endpoint=False)
+    q = np.stack([np.cos(th), th], axis=1)
+    repeated = SampledCurve(np.vstack([q, q[:1] + [0.0, TWO_PI]]), closed=True, periods=(None, TWO_PI))
+    plain = SampledCurve(q, closed=True, periods=(None, TWO_PI))
+    assert repeated.points.shape == (50, 2)
+    s = np.linspace(0.0, 1.0, 33)
+    # Same points, same spline: bit-identical evaluation.
+    np.testing.assert_array_equal(repeated.evaluate(s), plain.evaluate(s))

@@ -165,15 +165,18 @@ class SampledCurve(Curve):
             raise ValueError(f"{name} must have shape (m, n) with n >= 2, got shape {p.shape}")
         if dim is not None and p.shape[1] != dim:
             raise CurveEvaluationError(f"{name} must keep dimension {dim}, got shape {p.shape}")
-        if self.closed and p.shape[0] > 2 and np.array_equal(p[0], p[-1]):
-            p = p[:-1]
-        need = 3 if self.closed else 2
-        if p.shape[0] < need:
-            kind = "closed" if self.closed else "open"
-            raise ValueError(f"{name} must hold at least {need} points for a {kind} curve, got {p.shape[0]}")
         return p
 
     def _make(self, points: np.ndarray, name: str) -> tuple[_Spline, np.ndarray, np.ndarray]:
+        if self.closed and points.shape[0] > 2:
+            # A last point repeating the first (modulo the torus periods) closes the curve.
+            gap = wrap_difference(points[-1] - points[0], self.periods)
+            if np.all(np.abs(gap) <= 1e-12 * max(1.0, float(np.max(np.abs(points))))):
+                points = points[:-1]
+        need = 3 if self.closed else 2
+        if points.shape[0] < need:
+            kind = "closed" if self.closed else "open"
+            raise ValueError(f"{name} must hold at least {need} points for a {kind} curve, got {points.shape[0]}")
         spline = _Spline(points, self.closed, self.periods, name)
         knots = spline.knots if self.closed is False else spline.knots[:-1]
         per = max(1, math.ceil(self.samples / max(1, spline.knots.shape[0] - 1)))
@@ -191,10 +194,11 @@ class SampledCurve(Curve):
     def _build(self, t: float):
         raw = self._points_fn(t)
         try:
-            pts = self._validated(raw, "points(t)", dim=self.dim)
+            return self._make(self._validated(raw, "points(t)", dim=self.dim), "points(t)")
+        except (CurveEvaluationError, DegenerateCurveError) as exc:
+            raise type(exc)(f"at t = {t!r}: {exc}") from None
         except ValueError as exc:
             raise CurveEvaluationError(f"at t = {t!r}: {exc}") from None
-        return self._make(pts, "points(t)")
 
     def _geometry(self, t: float):
         return self._static if self._static is not None else self._spline_at(float(t))
