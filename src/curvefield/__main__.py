@@ -1,0 +1,8 @@
+"""``python -m curvefield ...``: the command line of :mod:`curvefield.cli`."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""The command line, ``curvefield``: a thin layer over :mod:`curvefield.experiments`.
+
+``main(argv) -> int`` parses the arguments and calls the public API; it returns the exit
+status (0: done, every selected experiment ran or is "not available"; 1: an experiment
+failed; 2: a usage error, e.g. an unknown experiment name; 130: interrupted). ``--help``
+exits with 0 as every argparse program does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main", "build_parser"]
+
+_EXAMPLES = """\
+examples:
+  curvefield reproduce                            every figure and the report into ./reproduction
+  curvefield reproduce --quick --out /tmp/repro   coarse grids and short flights (under a minute)
+  curvefield reproduce --only letters flights --seed 3
+  curvefield reproduce --list                     the experiments and the figures they make
+"""
+
+_REPRODUCE_HELP = """\
+Regenerate the paper's figures (Sec. VI and Appendix) as PNG files, a report.md with a
+table of the paper's printed numbers next to ours and why they differ, and a
+summary.json with the same numbers.
+"""
+
+
+class _UsageError(Exception):
+    def __init__(self, parser, message):
+        super().__init__(message)
+        self.parser = parser
+        self.message = message
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors come back to :func:`main` (which returns 2) instead of exiting."""
+
+    def error(self, message):
+        raise _UsageError(self, message)
+
+
+def _nonnegative_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def _positive_int(text):
+    v = _nonnegative_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``curvefield`` (its subcommand: ``reproduce``)."""
+    from . import __version__
+
+    parser = _Parser(prog="curvefield", description="Constructive time-varying vector fields (Rezende, Goncalves, "
+                     "Pimenta, IEEE T-RO 2022).", epilog=_EXAMPLES,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"curvefield {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    rep = sub.add_parser("reproduce", help="regenerate the paper's figures and numbers", description=_REPRODUCE_HELP,
+                         epilog=_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    rep.add_argument("--only", nargs="+", metavar="NAME",
+                     help="run only these experiments (see --list); default: all")
+    rep.add_argument("--out", default="reproduction", metavar="DIR",
+                     help="output directory for the PNGs, report.md and summary.json (default: ./reproduction)")
+    rep.add_argument("--quick", action="store_true", help="coarse grids and short flights (the whole set in < 1 min)")
+    rep.add_argument("--seed", type=_nonnegative_int, default=0, metavar="N",
+                     help="seed of every random draw (default: 0)")
+    rep.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                     help="worker processes (default: 2 on a machine with 2 or more cores, else 1)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    rep.add_argument("--list", action="store_true", help="list the experiments and exit")
+    rep.set_defaults(handler=_reproduce, parser=rep)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run ``curvefield`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        exc.parser.print_usage(sys.stderr)
+        print(f"{exc.parser.prog}: error: {exc.message}", file=sys.stderr)
+        return 2
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    return args.handler(args, argv)
+
+
+class _Bar:
+    """The terminal progress bar (tqdm on stderr): experiments done, fractions included."""
+
+    def __init__(self, total: int):
+        self.state: dict[str, tuple[float, str]] = {}
+        try:
+            from tqdm import tqdm
+        except ImportError:  # the 'reproduce' extra is not installed: plain lines instead
+            self.bar = None
+            return
+        self.bar = tqdm(total=total, file=sys.stderr, unit="exp", dynamic_ncols=True,
+                        bar_format="{desc}{percentage:3.0f}%|{bar:20}| {n:.2f}/{total} experiments "
+                                   "[{elapsed}<{remaining}]{postfix}", desc="reproduce ")
+
+    def __call__(self, name: str, fraction: float, note: str):
+        before = self.state.get(name, (0.0, ""))[0]
+        self.state[name] = (fraction, note)
+        if self.bar is None:
+            if fraction >= 1.0 or before == 0.0:
+                print(f"reproduce: {name}: {note}", file=sys.stderr)
+            return
+        self.bar.n = round(sum(f for f, _ in self.state.values()), 3)
+        active = [f"{n}: {m}" for n, (f, m) in self.state.items() if f < 1.0]
+        self.bar.set_postfix_str("; ".join(active), refresh=False)
+        self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _reproduce(args, argv) -> int:
+    from . import experiments
+
+    if args.list:
+        for e in experiments.EXPERIMENTS:
+            print(f"{e.name:12s} {e.title}\n{'':12s} -> {', '.join(e.figures)}")
+        return 0
+    names = list(dict.fromkeys(args.only or experiments.NAMES))
+    unknown = [n for n in names if n not in experiments.NAMES]
+    if unknown:
+        args.parser.print_usage(sys.stderr)
+        print(f"{args.parser.prog}: error: unknown experiment(s) {', '.join(map(repr, unknown))}; "
+              f"valid names: {', '.join(experiments.NAMES)}", file=sys.stderr)
+        return 2
+    import matplotlib
+
+    matplotlib.use("Agg")  # PNG files only, never a window
+    jobs = args.jobs if args.jobs is not None else experiments.default_jobs()
+    bar = None if args.no_progress else _Bar(len(names))
+    try:
+        res = experiments.reproduce(names, args.out, quick=args.quick, seed=args.seed, jobs=jobs, progress=bar,
+                                    command=" ".join(["curvefield"] + argv))
+    except KeyboardInterrupt:
+        print("curvefield reproduce: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if bar is not None:
+            bar.close()
+    for o in res.outcomes:
+        figs = ", ".join(f for f in o.files if f.endswith(".png"))
+        extra = figs if o.status == "ok" else (o.message.splitlines()[0] if o.message else "")
+        print(f"{o.name:12s} {o.status:14s} {o.seconds:7.1f} s  {extra}")
+    print(f"wrote {res.report} and {res.summary} ({res.settings['seconds']:.1f} s)")
+    return 0 if res.ok else 1
