@@ -19,6 +19,8 @@ __all__ = [
     "as_int",
     "as_choice",
     "as_finite_array",
+    "as_bool",
+    "as_periods",
 ]
 
 
@@ -31,9 +33,12 @@ def as_finite_array(value, name: str, *, ndim_min: int = 0) -> np.ndarray:
     if isinstance(value, (str, bytes)):
         raise TypeError(f"{name} must be numeric, got a {type(value).__name__}")
     try:
-        a = np.array(value, dtype=np.float64)
+        complex_input = np.iscomplexobj(value)
+        a = None if complex_input else np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}: {exc}") from None
+    if complex_input:
+        raise TypeError(f"{name} must be real, got complex values")
     if a.ndim < ndim_min:
         raise ValueError(f"{name} must have at least {ndim_min} dimension(s), got {_describe(a)}")
     if not np.all(np.isfinite(a)):
@@ -42,14 +47,31 @@ def as_finite_array(value, name: str, *, ndim_min: int = 0) -> np.ndarray:
     return a
 
 
+# Coordinates beyond this would overflow squared distances (1e150^2 * n < 1.8e308).
+MAX_COORDINATE = 1e150
+
+
 def as_points(value, n: int, name: str = "x") -> np.ndarray:
-    """Points of dimension ``n`` on the last axis: shape ``(..., n)``, finite float64."""
+    """Points of dimension ``n`` on the last axis: shape ``(..., n)``, finite float64,
+    with coordinates of magnitude at most ``MAX_COORDINATE``."""
     a = as_finite_array(value, name, ndim_min=1)
     if a.shape[-1] != n:
         raise ValueError(
             f"{name} must have shape (..., {n}) to match the curve's dimension {n}, got shape {a.shape}"
         )
+    if a.size and np.max(np.abs(a)) > MAX_COORDINATE:
+        raise ValueError(
+            f"{name} has a coordinate of magnitude {np.max(np.abs(a)):.3g}, beyond {MAX_COORDINATE:.0e}: "
+            "squared distances would overflow"
+        )
     return a
+
+
+def as_bool(value, name: str) -> bool:
+    """A boolean flag (Python or numpy bool); strings such as 'False' are rejected."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
 
 
 def as_time(value, name: str = "t") -> float:

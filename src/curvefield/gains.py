@@ -207,7 +207,14 @@ class CustomGain(Gain):
 
     def G(self, D):
         d = np.asarray(D, dtype=np.float64)
-        return np.asarray(self.function(d), dtype=np.float64).reshape(d.shape)
+        g = np.asarray(self.function(d), dtype=np.float64)
+        if g.shape != d.shape or not np.all((g >= 0.0) & (g <= 1.0)):
+            bad = d.ravel()[0] if g.shape != d.shape else d[~((g >= 0.0) & (g <= 1.0))].ravel()[0]
+            raise ValueError(
+                f"gain {self.name!r} is not G-type at D = {bad!r}: G(D) must be a value in [0, 1] "
+                f"of the shape of D (Def. 5), got {g.ravel()[:3]}..."
+            )
+        return g
 
     def dG(self, D):
         d = np.asarray(D, dtype=np.float64)
@@ -249,6 +256,11 @@ def as_gain(gain) -> Gain:
     """Accept a :class:`Gain` or a plain callable ``G(D)`` (wrapped in :class:`CustomGain`)."""
     if isinstance(gain, Gain):
         return gain
+    if isinstance(gain, type):
+        raise TypeError(
+            f"gain must be a Gain instance such as ArctanGain(kf=2.0) or a callable G(D), "
+            f"got the class {gain.__name__} itself"
+        )
     if callable(gain):
         return CustomGain(gain)
     raise TypeError(f"gain must be a Gain or a callable G(D), got {type(gain).__name__}")

@@ -10,13 +10,16 @@ take a 1-D float64 ``s`` and a float ``t`` and skip validation of the input.
 
 from __future__ import annotations
 
+import threading
 from abc import ABC, abstractmethod
+from collections import OrderedDict
+from typing import Callable
 
 import numpy as np
 
 from .._validate import as_finite_array, as_time
 
-__all__ = ["Curve", "wrap_difference"]
+__all__ = ["Curve", "wrap_difference", "TimeCache"]
 
 # Finite-difference steps, relative to the parameter range (s) or to max(1, |t|) (t):
 # cbrt(eps) balances truncation and rounding for first central differences (error
@@ -40,6 +43,33 @@ def wrap_difference(diff: np.ndarray, periods) -> np.ndarray:
         if T is not None:
             out[..., i] -= T * np.round(out[..., i] / T)
     return out
+
+
+class TimeCache:
+    """A small, thread-safe memo of what a moving curve builds at a time ``t``.
+
+    A pure cache (values never change for a given ``t``) that holds no reference to
+    its owner, so a discarded curve is freed by reference counting alone.
+    """
+
+    def __init__(self, build: Callable[[float], object], size: int = 16):
+        self._build = build
+        self._size = size
+        self._items: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, t: float):
+        key = float(t)
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        value = self._build(key)  # outside the lock: builds may be slow and call back
+        with self._lock:
+            self._items[key] = value
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+        return value
 
 
 class Curve(ABC):

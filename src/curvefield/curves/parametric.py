@@ -6,9 +6,9 @@ from typing import Callable
 
 import numpy as np
 
-from .._validate import as_finite_array, as_int, as_periods
+from .._validate import as_bool, as_finite_array, as_int, as_periods
 from ..errors import CurveEvaluationError, DegenerateCurveError
-from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, wrap_difference
+from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, TimeCache, wrap_difference
 
 __all__ = ["ParametricCurve"]
 
@@ -16,6 +16,22 @@ __all__ = ["ParametricCurve"]
 # 0, 1, and both signs from 1e-3 to 1e6 s at irregular values.
 _PROBE_TIMES = (0.0, 1.0) + tuple(float(v) for v in np.concatenate(
     [np.geomspace(1.3e-3, 1.01e6, 7), -np.geomspace(2.7e-3, 0.97e6, 7)]))
+
+
+def _checked(out, s: np.ndarray, t: float, name: str, dim: int) -> np.ndarray:
+    """The user's output as float64 ``(m, dim)``, or a CurveEvaluationError saying what is wrong."""
+    out = np.asarray(out, dtype=np.float64)
+    expected = (s.shape[0], dim)
+    if out.shape != expected:
+        raise CurveEvaluationError(
+            f"{name}(s, t) must return shape {expected} for s of shape {s.shape}, got {out.shape}"
+        )
+    if not np.all(np.isfinite(out)):
+        k = int(np.flatnonzero(~np.all(np.isfinite(out), axis=-1))[0])
+        raise CurveEvaluationError(
+            f"{name}(s, t) returned a non-finite value at s = {s[k]!r}, t = {t!r}"
+        )
+    return out
 
 
 class ParametricCurve(Curve):
@@ -94,7 +110,7 @@ class ParametricCurve(Curve):
         if rng.shape != (2,) or not rng[0] < rng[1]:
             raise ValueError(f"s_range must be (s0, s1) with s0 < s1, got {s_range!r}")
         self.s_range = (float(rng[0]), float(rng[1]))
-        self.closed = bool(closed)
+        self.closed = as_bool(closed, "closed")
         self.samples = as_int(samples, "samples", minimum=8)
         self._f, self._f_s, self._f_t, self._f_ss = r, dr_ds, dr_dt, d2r_ds2
 
@@ -129,6 +145,10 @@ class ParametricCurve(Curve):
                     "(modulo the torus periods); pass closed=False for an open curve"
                 )
         self._static_coarse = (grid, probe) if self.is_static else None
+        # A moving curve's samples at a time are asked for several times per query
+        # (the field, its time differences, a controller's predictions): memoize a few.
+        grid0, f_eval = self._grid(), self._f_eval_unbound()
+        self._coarse_at = TimeCache(lambda t: (grid0, f_eval(grid0, t)))
 
     # ----- evaluation with checks on the user's output -----
     def _grid(self) -> np.ndarray:
@@ -139,17 +159,7 @@ class ParametricCurve(Curve):
 
     def _check(self, out: np.ndarray, s: np.ndarray, t: float, name: str) -> np.ndarray:
         out = np.asarray(out, dtype=np.float64)
-        expected = (s.shape[0], getattr(self, "dim", out.shape[-1] if out.ndim else 0))
-        if out.shape != expected:
-            raise CurveEvaluationError(
-                f"{name}(s, t) must return shape {expected} for s of shape {s.shape}, got {out.shape}"
-            )
-        if not np.all(np.isfinite(out)):
-            k = int(np.flatnonzero(~np.all(np.isfinite(out), axis=-1))[0])
-            raise CurveEvaluationError(
-                f"{name}(s, t) returned a non-finite value at s = {s[k]!r}, t = {t!r}"
-            )
-        return out
+        return _checked(out, s, t, name, getattr(self, "dim", out.shape[-1] if out.ndim else 0))
 
     def _f_eval(self, s: np.ndarray, t: float) -> np.ndarray:
         return self._check(self._f(s, t), s, t, "r")
@@ -209,8 +219,16 @@ class ParametricCurve(Curve):
     def _coarse(self, t):
         if self._static_coarse is not None:
             return self._static_coarse
-        grid = self._grid()
-        return grid, self._f_eval(grid, t)
+        return self._coarse_at(float(t))
+
+    def _f_eval_unbound(self):
+        """``_f_eval`` as a closure over what it needs, not over ``self`` (no cycle)."""
+        f, dim = self._f, self.dim
+
+        def f_eval(s, t):
+            return _checked(f(s, t), s, t, "r", dim)
+
+        return f_eval
 
     def __repr__(self) -> str:
         kind = "closed" if self.closed else "open"

@@ -8,15 +8,14 @@ snapped to the nearest sample.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Callable
 
 import numpy as np
 
-from .._validate import as_finite_array, as_int, as_periods
+from .._validate import as_bool, as_finite_array, as_int, as_periods
 from ..errors import CurveEvaluationError, DegenerateCurveError
-from .base import Curve, wrap_difference
+from .base import Curve, TimeCache, wrap_difference
 
 __all__ = ["SampledCurve"]
 
@@ -83,6 +82,63 @@ class _Spline:
         return out
 
 
+def _validated_points(points, name: str, dim) -> np.ndarray:
+    try:
+        p = as_finite_array(points, name)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(str(exc)) from None
+    if p.ndim != 2 or p.shape[1] < 2:
+        raise ValueError(f"{name} must have shape (m, n) with n >= 2, got shape {p.shape}")
+    if dim is not None and p.shape[1] != dim:
+        raise CurveEvaluationError(f"{name} must keep dimension {dim}, got shape {p.shape}")
+    return p
+
+
+def _make_geometry(points: np.ndarray, name: str, closed: bool, periods, samples: int):
+    """The spline through ``points``, the coarse grid of ``s`` and its points."""
+    if closed and points.shape[0] > 2:
+        # A last point repeating the first (modulo the torus periods) closes the curve.
+        gap = wrap_difference(points[-1] - points[0], periods)
+        if np.all(np.abs(gap) <= 1e-12 * max(1.0, float(np.max(np.abs(points))))):
+            points = points[:-1]
+    need = 3 if closed else 2
+    if points.shape[0] < need:
+        kind = "closed" if closed else "open"
+        raise ValueError(f"{name} must hold at least {need} points for a {kind} curve, got {points.shape[0]}")
+    spline = _Spline(points, closed, periods, name)
+    knots = spline.knots if closed is False else spline.knots[:-1]
+    per = max(1, math.ceil(samples / max(1, spline.knots.shape[0] - 1)))
+    if per == 1:
+        grid = knots
+        coarse = spline.nodes[: grid.shape[0]]
+    else:
+        steps = np.arange(per) / per
+        grid = (spline.knots[:-1, None] + np.diff(spline.knots)[:, None] * steps).ravel()
+        if not closed:
+            grid = np.append(grid, 1.0)
+        coarse = spline.evaluate(grid, 0)[0]
+    return spline, grid, coarse
+
+
+class _Builder:
+    """Builds the geometry of a moving point sequence at a time (held by the TimeCache)."""
+
+    def __init__(self, points_fn, closed, periods, samples, dim):
+        self.points_fn, self.closed, self.periods, self.samples, self.dim = points_fn, closed, periods, samples, dim
+
+    def __call__(self, t: float):
+        if self.points_fn is None:
+            raise ValueError("a static SampledCurve has no geometry to build at a time")
+        raw = self.points_fn(t)
+        try:
+            pts = _validated_points(raw, "points(t)", self.dim)
+            return _make_geometry(pts, "points(t)", self.closed, self.periods, self.samples)
+        except (CurveEvaluationError, DegenerateCurveError) as exc:
+            raise type(exc)(f"at t = {t!r}: {exc}") from None
+        except ValueError as exc:
+            raise CurveEvaluationError(f"at t = {t!r}: {exc}") from None
+
+
 class SampledCurve(Curve):
     """A curve through a sequence of points, static or moving (Sec. VI-A).
 
@@ -119,7 +175,7 @@ class SampledCurve(Curve):
     """
 
     def __init__(self, points, closed: bool = True, periods=None, *, samples: int = 1000):
-        self.closed = bool(closed)
+        self.closed = as_bool(closed, "closed")
         self.samples = as_int(samples, "samples", minimum=8)
         self.s_range = (0.0, 1.0)
         if callable(points):
@@ -132,7 +188,7 @@ class SampledCurve(Curve):
             self.is_static = True
         self.dim = first.shape[1]
         self.periods = as_periods(periods, self.dim)
-        self._spline_at = functools.lru_cache(maxsize=16)(self._build)
+        self._spline_at = TimeCache(_Builder(self._points_fn, self.closed, self.periods, self.samples, self.dim))
         if self.is_static:
             self._static = self._make(first, "points")
         else:
@@ -157,48 +213,10 @@ class SampledCurve(Curve):
 
     # ----- construction -----
     def _validated(self, points, name: str, dim) -> np.ndarray:
-        try:
-            p = as_finite_array(points, name)
-        except (TypeError, ValueError) as exc:
-            raise type(exc)(str(exc)) from None
-        if p.ndim != 2 or p.shape[1] < 2:
-            raise ValueError(f"{name} must have shape (m, n) with n >= 2, got shape {p.shape}")
-        if dim is not None and p.shape[1] != dim:
-            raise CurveEvaluationError(f"{name} must keep dimension {dim}, got shape {p.shape}")
-        return p
+        return _validated_points(points, name, dim)
 
-    def _make(self, points: np.ndarray, name: str) -> tuple[_Spline, np.ndarray, np.ndarray]:
-        if self.closed and points.shape[0] > 2:
-            # A last point repeating the first (modulo the torus periods) closes the curve.
-            gap = wrap_difference(points[-1] - points[0], self.periods)
-            if np.all(np.abs(gap) <= 1e-12 * max(1.0, float(np.max(np.abs(points))))):
-                points = points[:-1]
-        need = 3 if self.closed else 2
-        if points.shape[0] < need:
-            kind = "closed" if self.closed else "open"
-            raise ValueError(f"{name} must hold at least {need} points for a {kind} curve, got {points.shape[0]}")
-        spline = _Spline(points, self.closed, self.periods, name)
-        knots = spline.knots if self.closed is False else spline.knots[:-1]
-        per = max(1, math.ceil(self.samples / max(1, spline.knots.shape[0] - 1)))
-        if per == 1:
-            grid = knots
-            coarse = spline.nodes[: grid.shape[0]]
-        else:
-            steps = np.arange(per) / per
-            grid = (spline.knots[:-1, None] + np.diff(spline.knots)[:, None] * steps).ravel()
-            if not self.closed:
-                grid = np.append(grid, 1.0)
-            coarse = spline.evaluate(grid, 0)[0]
-        return spline, grid, coarse
-
-    def _build(self, t: float):
-        raw = self._points_fn(t)
-        try:
-            return self._make(self._validated(raw, "points(t)", dim=self.dim), "points(t)")
-        except (CurveEvaluationError, DegenerateCurveError) as exc:
-            raise type(exc)(f"at t = {t!r}: {exc}") from None
-        except ValueError as exc:
-            raise CurveEvaluationError(f"at t = {t!r}: {exc}") from None
+    def _make(self, points: np.ndarray, name: str):
+        return _make_geometry(points, name, self.closed, self.periods, self.samples)
 
     def _geometry(self, t: float):
         return self._static if self._static is not None else self._spline_at(float(t))

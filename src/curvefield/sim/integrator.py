@@ -271,8 +271,34 @@ def simulate_integrator(field: VectorField, x0, duration: float, *, dt: float = 
         runs = [_run_adaptive(field, X0[i], times, N, _SCIPY_SOLVERS[method], disturbance, rtol, atol,
                               max_steps, limit, dt)
                 for i in range(X0.shape[0])]
-    results = tuple(_finish(field, run, delta_u, v_m) for run in runs)
+    coarse_step = _step_too_coarse(field, t0, dt) if method == "rk4" else None
+    results = tuple(_finish(field, run, delta_u, v_m, coarse_step) for run in runs)
     return results[0] if single else results
+
+
+def _step_too_coarse(field, t0: float, dt: float) -> str | None:
+    """A note when one step ``v_r dt`` is longer than the curve's radius of curvature.
+
+    The continuous-time guarantees (Prop. 2-3) need the step to resolve the curve: a
+    fixed step longer than the radius of a bend jumps across it and the robot jitters at
+    a distance of the order of the step instead of converging.
+    """
+    curve = field.curve
+    grid, _ = curve._coarse(t0)
+    _, d1, d2 = curve._r_ds_dss(grid, t0)
+    speed2 = np.einsum("ij,ij->i", d1, d1)
+    cross2 = np.maximum(speed2 * np.einsum("ij,ij->i", d2, d2) - np.einsum("ij,ij->i", d1, d2) ** 2, 0.0)
+    kappa = np.sqrt(cross2) / np.maximum(speed2, np.finfo(float).tiny) ** 1.5
+    step = field.v_r * dt
+    # Isolated sharp points (a cusp, a corner) do not count: only bends along more than
+    # a tenth of the curve's samples.
+    sharp = step * kappa > 1.0
+    if np.count_nonzero(sharp) > 0.1 * sharp.size:
+        radius = 1.0 / float(np.median(kappa[sharp]))
+        return (f"the step v_r dt = {step:.3g} is longer than the curve's radius of curvature "
+                f"(median {radius:.3g} where it is shorter) along {100.0 * np.mean(sharp):.0f}% of it: "
+                "the integration cannot resolve the curve; reduce dt")
+    return None
 
 
 # ----- input helpers -----
@@ -563,13 +589,13 @@ def _as_batch(S):
 
 
 # ----- the paper's guarantees for a finished run -----
-def _finish(field, rec, delta_u, v_m_given):
+def _finish(field, rec, delta_u, v_m_given, coarse_step=None):
     L = rec.length
     t, x, D = rec.t[:L].copy(), rec.x[:L].copy(), rec.distance[:L].copy()
     ff = rec.ff[:L].copy()
     dist = rec.disturbance[:L].copy()
     status, message = rec.end
-    notes = []
+    notes = [coarse_step] if coarse_step else []
     v_m = max(v_m_given, float(np.max(ff)))
     if rec.saturated:
         notes.append(f"the curve outran the robot at {rec.saturated} sample(s): the command was saturated "
