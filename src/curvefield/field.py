@@ -18,11 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
+from . import _compiled
+from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
 from .errors import AssumptionError, DegenerateCurveError
 from .gains import Gain, as_gain
-from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, refine
+from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, project_numpy, refine
 
 __all__ = ["VectorField", "FieldSample"]
 
@@ -144,8 +145,8 @@ class VectorField:
         self.curve = curve
         self.v_r = as_positive(v_r, "v_r")
         self.gain: Gain = as_gain(gain)
-        self.normalized = bool(normalized)
-        self.reverse = bool(reverse)
+        self.normalized = as_bool(normalized, "normalized")
+        self.reverse = as_bool(reverse, "reverse")
         self.on_fast_curve = as_choice(on_fast_curve, "on_fast_curve", _FAST_CURVE)
         self.tie_tolerance = as_nonnegative(tie_tolerance, "tie_tolerance")
         self.feedforward = as_choice(feedforward, "feedforward", _FEEDFORWARD)
@@ -227,7 +228,24 @@ class VectorField:
             a = self._sample(X[:half], times[0], None)
             b = self._sample(X[half:], times[1], None)
             return {k: np.concatenate([a[k], b[k]]) for k in a}
-        proj = self._project(X, t)
+        fast = _compiled.evaluate(self, X, t, with_candidates=prev is not None)
+        if fast is not None:  # the same computation, compiled (curvefield._compiled)
+            if prev is not None:
+                if fast["ambiguous"].any():
+                    fast = {k: np.array(v) for k, v in fast.items()}  # writable copies
+                    self._choose_by_previous(X, t, prev, fast, fast)
+                for k in ("at_endpoint", "candidates_s", "candidates_distance", "tied", "continuum"):
+                    del fast[k]
+            return fast
+        return self._sample_numpy(X, t, prev)
+
+    def _sample_numpy(self, X, t, prev, numpy_only: bool = False):
+        """The numpy kernel of :meth:`evaluate` (``numpy_only``: also a numpy projection,
+        the reference of the compiled path)."""
+        if numpy_only:
+            proj = project_numpy(self.curve, X, t, self.tie_tolerance, self.max_candidates)
+        else:
+            proj = self._project(X, t)
         out = self._components(X, t, proj["s"], proj["distance_vector"], proj["at_endpoint"])
         out["ambiguous"] = proj["ambiguous"]
         out["distance_vector"] = proj["distance_vector"]

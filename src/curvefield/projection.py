@@ -14,13 +14,14 @@ Two stages, as in Sec. VI-A, made robust:
    minimum of ``|D|^2`` is only located to ``sqrt(eps)``).
 
 Ties (points not in U, Def. 2): a candidate whose distance is within
-``tie_tolerance * max(D, scale)`` of the best and whose closest point lies more than one
-sample spacing away from the best one makes the point ``ambiguous``; so does a
-continuum of closest points: a closed curve all of whose samples are within that
-tolerance of the best distance (the centre of a circle), or three or more samples
-within ``FLAT_TOL`` times the curve's size of each other's distance (the centre of a
-circular arc, e.g. of a rounded corner). On a torus (``periods``), differences are taken to the nearest replica
-(eqs. 58-63).
+``tie_tolerance * scale`` (``scale`` the curve's size; plus the rounding of ``D`` itself,
+``8 eps D``, far away) of the best, and that lies on another part of the curve (its
+closest point more than one sample spacing away, or its parameter more than two sample
+intervals away: a self-intersection), makes the point ``ambiguous``; so does a continuum
+of closest points: a closed curve all of whose samples are within that level (the centre
+of a circle), or three or more samples within ``FLAT_TOL`` times the curve's size of
+each other's distance (the centre of a circular arc, e.g. of a rounded corner). On a
+torus (``periods``), differences are taken to the nearest replica (eqs. 58-63).
 """
 
 from __future__ import annotations
@@ -29,12 +30,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _compiled
 from ._validate import as_int, as_nonnegative, as_points, as_time
 from .curves.base import Curve
 
 __all__ = ["Projection", "closest_point"]
 
 REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 - s0
+MAX_WALK = 64  # cap of the bracket walk (it needs a few steps, only far from the curve)
 MAX_REFINE_ITER = 100  # cap of the refinement loop (Newton needs 3-6; bisection alone ~40)
 FLAT_TOL = 1e-12  # samples this close in distance (relative to the curve's size) lie on an arc about x
 CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
@@ -90,9 +93,10 @@ def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-
     x : array_like, shape (..., n)
     t : float
     tie_tolerance : float
-        Relative tolerance under which two separate candidates count as equally close.
-        The default 1e-8 is a thousand times the refinement's accuracy, so round-off
-        never makes a tie, while points within ~1e-8 of the singular set are reported.
+        Tolerance, relative to the curve's size, under which two separate candidates
+        count as equally close. The default 1e-8 is far above the refinement's accuracy,
+        so round-off never makes a tie, while points within ~1e-8 (relative) of the
+        singular set are reported.
     max_candidates : int
         Number of candidates kept from the coarse stage.
 
@@ -190,7 +194,9 @@ def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: 
         is_min[r, best] = True  # plateaus and exact ties still yield their argmin
         lo_d = np.sqrt(d2[r, best])
         level = (lo_d + margin) ** 2
-        cr, cc = np.nonzero(is_min & (d2 <= level[:, None]))
+        within = d2 <= level[:, None]
+        within[r, best] = True  # far away, rounding can put even the nearest above the level
+        cr, cc = np.nonzero(is_min & within)
         # The K smallest candidates of each row: sort by (row, distance), rank within row.
         order = np.lexsort((d2[cr, cc], cr))
         cr, cc = cr[order], cc[order]
@@ -230,6 +236,36 @@ def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float) -> np.ndarray:
     return -np.einsum("ij,ij->i", D, d)
 
 
+def _walk_to_sign_change(curve, X, t, a, b, ga, gb):
+    """Slide brackets without a sign change of ``g`` towards decreasing distance (in place).
+
+    The coarse stage can pick a sample a few intervals away from the minimum when the
+    sampled distances are flat to rounding (far from the curve, normal to its plane);
+    ``g`` itself stays exact there, so following its sign finds the bracket again.
+    Open curves stop at their ends (the minimum is then the endpoint).
+    """
+    s0, s1 = curve.s_range
+    for _ in range(MAX_WALK):
+        left = ga > 0.0  # increasing on [a, b]: the minimum is left of a
+        right = (gb < 0.0) & ~left
+        if not curve.closed:
+            left &= a > s0
+            right &= b < s1
+        move = np.flatnonzero(left | right)
+        if move.size == 0:
+            return
+        w = b[move] - a[move]
+        lm = left[move]
+        na = np.where(lm, a[move] - w, b[move])
+        nb = np.where(lm, a[move], b[move] + w)
+        if not curve.closed:
+            na, nb = np.maximum(na, s0), np.minimum(nb, s1)
+        g_new = _g(curve, X[move], np.where(lm, na, nb), t)
+        ga_m = np.where(lm, g_new, gb[move])
+        gb_m = np.where(lm, ga[move], g_new)
+        a[move], b[move], ga[move], gb[move] = na, nb, ga_m, gb_m
+
+
 def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
            ga: np.ndarray | None = None, gb: np.ndarray | None = None) -> np.ndarray:
     """Minimize ``|x - r(s)|`` over each bracket ``[a, b]`` (one bracket per row of X).
@@ -243,8 +279,9 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
     """
     a = a.astype(np.float64, copy=True)
     b = b.astype(np.float64, copy=True)
-    ga = _g(curve, X, a, t) if ga is None else ga
-    gb = _g(curve, X, b, t) if gb is None else gb
+    ga = _g(curve, X, a, t) if ga is None else ga.copy()
+    gb = _g(curve, X, b, t) if gb is None else gb.copy()
+    _walk_to_sign_change(curve, X, t, a, b, ga, gb)
     out = np.empty_like(a)
     # No sign change: increasing on the bracket -> min at a; decreasing -> at b.
     inc = ga >= 0.0
@@ -288,8 +325,19 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     """Kernel of :func:`closest_point` on ``X (N, n)``; returns a dict of arrays.
 
     Two candidates tie when their distances differ by at most
-    ``max(tie_tolerance * max(D, scale), tie_atol)``.
+    ``max(tie_tolerance * scale + 8 eps D, tie_atol)``. Curves that a compiled kernel
+    supports (sampled curves, the library's formulas; numba installed) are projected by
+    it: the same algorithm, operation by operation (``curvefield._compiled``).
     """
+    kernel = _compiled.kernel_for(curve, t)
+    if kernel is not None:
+        return kernel.project(X, t, tie_tolerance, K, tie_atol)
+    return project_numpy(curve, X, t, tie_tolerance, K, tie_atol)
+
+
+def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, K: int = 8,
+                  tie_atol: float = 0.0) -> dict:
+    """The pure-numpy kernel of :func:`project` (the reference of the compiled one)."""
     N = X.shape[0]
     grid, pts, spacing, scale = _coarse_geometry(curve, t)
     m = grid.shape[0]
@@ -336,7 +384,7 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     D_best = curve.difference(X, curve._r(s_best, t))
     d_best = np.linalg.norm(D_best, axis=-1)
     level = _tie_level(d_best, scale, tie_tolerance, tie_atol)
-    tied = _ties(curve, t, cand_s, cand_d, present, level, spacing)
+    tied = _ties(curve, t, cand_s, cand_d, present, level, spacing, float(np.max(np.diff(grid))))
     # A continuum of closest points: every sample of a closed curve within the tie level
     # (the centre of a circle), or three samples as close as each other up to round-off
     # (the centre of a circular arc, a focal point of the curve).
@@ -361,11 +409,17 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
 
 
 def _tie_level(d_best, scale, tie_tolerance, tie_atol):
-    """Distances up to this level count as equally close as the best one."""
-    return d_best + np.maximum(tie_tolerance * np.maximum(d_best, scale), tie_atol)
+    """Distances up to this level count as equally close as the best one.
+
+    Relative to the curve's size, not to ``D``: far away, the distances to two parts of
+    a curve differ by about ``size^2 / D`` and must not all count as ties; ``8 eps D``
+    covers the rounding of ``D`` itself.
+    """
+    eps = np.finfo(float).eps
+    return d_best + np.maximum(tie_tolerance * scale + 8.0 * eps * d_best, tie_atol)
 
 
-def _ties(curve, t, cand_s, cand_d, present, level, spacing):
+def _ties(curve, t, cand_s, cand_d, present, level, spacing, step_s):
     """Mask ``(N, K)`` of candidates as close as the best and separate from it.
 
     A closed curve all of whose samples are within the level (the centre of a circle)
@@ -384,5 +438,10 @@ def _ties(curve, t, cand_s, cand_d, present, level, spacing):
     p_best = curve._r(cand_s[rows, 0], t)
     p_other = curve._r(cand_s[rows, slots], t)
     apart = np.linalg.norm(curve.difference(p_other, p_best), axis=-1) > spacing
+    # Two branches through the same point (a self-intersection): same point, far in s.
+    ds = np.abs(cand_s[rows, slots] - cand_s[rows, 0])
+    if curve.closed:
+        ds = np.minimum(ds, curve.length_s - ds)
+    apart |= ds > 2.0 * step_s
     tied[rows[apart], slots[apart]] = True
     return tied

@@ -1,0 +1,370 @@
+"""Compiled (numba) kernels of the closest point and the field, for speed.
+
+They compute what the numpy kernels compute (:func:`curvefield.projection.project` and
+``VectorField._components``), operation by operation, for the curves whose geometry a
+compiled kernel can evaluate without calling back into Python:
+
+- :class:`~curvefield.curves.SampledCurve`, static or time-varying (the spline at ``t``),
+  on R^n or on a torus;
+- the library's formulas (``figure_eight``, ``deforming_saddle``, ``trefoil``,
+  ``ellipse``/``circle``, ``segment``), recognised by their ``_kernel_spec`` tag.
+
+A user's :class:`~curvefield.curves.ParametricCurve` stays on the numpy path
+(:func:`kernel_for` returns None). numba is imported on first use, never by
+``import curvefield``; compiled code is cached on disk (``cache=True``).
+
+Dispatch (see :func:`kernel_for`, :meth:`Kernel.project`, :func:`evaluate`)::
+
+    from curvefield import _compiled
+    k = _compiled.kernel_for(curve, t)           # None: not supported / numba missing
+    if k is not None:
+        res = k.project(X, t, tie_tolerance, K, tie_atol)   # the dict of project()
+
+Examples
+--------
+>>> import numpy as np
+>>> from curvefield.curves import circle
+>>> from curvefield.projection import project
+>>> c, X = circle(2.0), np.array([[3.0, 0.0], [0.5, 1.0], [0.0, 0.0]])
+>>> k = kernel_for(c, 0.0)
+>>> k is None or all(np.array_equal(k.project(X, 0.0)[key], project(c, X, 0.0)[key])
+...                  for key in ("distance", "ambiguous", "continuum"))
+True
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import numpy as np
+
+from ..curves.parametric import ParametricCurve
+from ..curves.sampled import SampledCurve
+from ..gains import ArctanGain, RationalGain
+
+__all__ = ["available", "kernel_for", "Kernel", "evaluate", "gain_code", "GAIN_CODES"]
+
+_MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
+
+
+@functools.lru_cache(maxsize=None)
+def available() -> bool:
+    """True when numba can be imported and compiling is not switched off.
+
+    Switched off by ``NUMBA_DISABLE_JIT=1`` (the kernels would run as slow Python) or
+    ``CURVEFIELD_NO_COMPILED=1`` (keep the numpy path). Read once per process. The first
+    call imports numba (~0.2 s).
+    """
+    try:
+        import numba  # noqa: F401
+    except Exception:  # any failure to import means: use numpy
+        return False
+    return not bool(numba.config.DISABLE_JIT) and os.environ.get("CURVEFIELD_NO_COMPILED", "") == ""
+
+
+class Kernel:
+    """The arrays a compiled kernel needs for one curve (valid at one time, or at all times).
+
+    Obtain it from :func:`kernel_for`; call :meth:`project` or :meth:`evaluate`.
+    Attributes are read-only by convention.
+
+    Attributes
+    ----------
+    kind : int
+        Curve code (``curves.KIND_*``).
+    closed, dynamic, static : bool
+        ``dynamic``: a time-varying formula whose coarse samples are formed at each ``t``.
+        ``static``: the curve does not move (``Psi_T = 0``).
+    params, knots, coef, offset, grid, pts, periods, centre, bT, bsq : ndarray
+        See :func:`curvefield._compiled.projection.project_batch`.
+    s0, s1, spacing, scale : float
+    dim, m : int
+        Dimension and number of coarse samples.
+    t : float or None
+        The time the kernel was built for (a time-varying SampledCurve), or None when it
+        is valid at every time.
+    supports_field : bool
+        Whether :meth:`evaluate` can compute the field's parts (False for a time-varying
+        SampledCurve, whose ``dr/dt`` is not defined: its feedforward term re-solves
+        the closest point at shifted times, on the numpy path).
+    """
+
+    __slots__ = ("kind", "closed", "dynamic", "static", "params", "knots", "coef", "offset", "grid", "pts",
+                 "periods", "s0", "s1", "spacing", "scale", "centre", "bT", "bsq", "dim", "m", "t",
+                 "supports_field", "_layouts", "_head", "_tail", "_project_batch", "_evaluate_batch",
+                 "_chunks_for")
+
+    def __init__(self, *, kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
+                 s_range, spacing, scale, t, supports_field):
+        from .field import evaluate_batch
+        from .projection import chunks_for, expanded_terms, project_batch
+
+        f8 = np.float64
+        self.kind = int(kind)
+        self.closed = bool(closed)
+        self.dynamic = bool(dynamic)
+        self.static = bool(static)
+        self.params = np.ascontiguousarray(params, dtype=f8)
+        self.knots = np.ascontiguousarray(knots, dtype=f8)
+        self.coef = np.ascontiguousarray(coef, dtype=f8)
+        self.offset = np.ascontiguousarray(offset, dtype=f8)
+        self.grid = np.ascontiguousarray(grid, dtype=f8)
+        self.pts = np.ascontiguousarray(pts, dtype=f8)
+        self.periods = np.ascontiguousarray(periods, dtype=f8)
+        self.s0, self.s1 = float(s_range[0]), float(s_range[1])
+        self.spacing = float(spacing)
+        self.scale = float(scale)
+        self.dim = int(self.periods.shape[0])
+        self.m = int(self.grid.shape[0])
+        if self.dynamic:  # formed at each t by the kernel
+            self.centre, self.bT, self.bsq = np.zeros(self.dim), np.zeros((self.dim, self.m)), np.zeros(self.m)
+        else:
+            self.centre, self.bT, self.bsq = expanded_terms(self.pts, bool(np.any(self.periods > 0.0)))
+        self.t = t
+        self.supports_field = bool(supports_field)
+        self._layouts = {}
+        # the calls' leading arguments, built once
+        self._head = (self.kind, self.closed, self.dynamic)
+        self._tail = (self.params, self.knots, self.coef, self.offset, self.grid, self.pts, self.periods,
+                      self.s0, self.s1, self.spacing, self.scale, self.centre, self.bT, self.bsq)
+        self._project_batch = project_batch
+        self._evaluate_batch = evaluate_batch
+        self._chunks_for = chunks_for
+
+    def __repr__(self) -> str:
+        return (f"Kernel(kind={self.kind}, n={self.dim}, m={self.m}, closed={self.closed}, "
+                f"dynamic={self.dynamic}, static={self.static})")
+
+    def _prologue(self, X, t, K, field):
+        if self.t is not None and t != self.t:
+            raise ValueError(f"this kernel was built for t = {self.t!r}, got t = {t!r}; call kernel_for(curve, t)")
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        Kc = min(int(K), self.m)
+        lay = self._layouts.get(Kc)
+        if lay is None:
+            lay = self._layouts[Kc] = _Layout(self.dim, Kc)
+        N = X.shape[0]
+        F = np.empty((N, lay.WF_field if field else lay.WF_project))
+        B = np.empty((N, lay.WB_field if field else lay.WB_project), dtype=np.bool_)
+        chunks = self._chunks_for(N) if N >= _PARALLEL_MIN else 0
+        return X, Kc, lay, F, B, chunks
+
+    def project(self, X, t, tie_tolerance: float = 1e-8, K: int = 8, tie_atol: float = 0.0) -> dict:
+        """The closest points of ``X (N, n)`` at ``t``: the dict of ``projection.project``.
+
+        Same arguments, the same keys (``s, point, distance_vector, distance, ambiguous,
+        at_endpoint, candidates_s, candidates_distance, tied, continuum``) and shapes;
+        the arrays are views of two row-per-point buffers. No validation: ``X`` must be
+        finite with ``n`` columns, ``t`` and the tolerances floats, ``K >= 1`` an int.
+        """
+        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, False)
+        self._project_batch(*self._head, *self._tail, X, float(t), float(tie_tolerance), Kc, float(tie_atol),
+                            F, B, chunks)
+        return {k: (B if isb else F)[:, ix] for k, isb, ix in lay.project_keys}
+
+    def evaluate(self, X, t, v_r: float, gain: int, kf: float, normalized: bool = True, reverse: bool = False,
+                 saturate: bool = False, tie_tolerance: float = 1e-8, K: int = 8, tie_atol: float = 0.0,
+                 with_candidates: bool = False):
+        """Closest points and the field's parts at ``X (N, n)``, one compiled call.
+
+        Parameters
+        ----------
+        X : (N, n) float64
+        t : float
+        v_r, kf : float
+        gain : int
+            ``field.GAIN_ARCTAN`` or ``field.GAIN_RATIONAL`` (see :func:`gain_code`).
+        normalized, reverse : bool
+            As in :class:`~curvefield.VectorField`.
+        saturate : bool
+            ``on_fast_curve == 'saturate'``.
+        tie_tolerance, K, tie_atol
+            As in :meth:`project`.
+        with_candidates : bool
+            Also return ``at_endpoint, candidates_s, candidates_distance, tied, continuum``.
+
+        Returns
+        -------
+        (dict, int)
+            The keys of ``VectorField._sample``: ``psi, convergence, traversal,
+            feedforward, eta, distance, tangent, at_end, saturated, ambiguous,
+            distance_vector, closest_point, s`` (``distance`` is the field's ``|D|``), plus
+            ``at_endpoint, candidates_s, candidates_distance, tied, continuum`` when
+            ``with_candidates``; and the status bits of
+            :func:`~curvefield._compiled.field.evaluate_batch` (nonzero: the numpy path
+            would raise). Requires ``supports_field``.
+        """
+        if not self.supports_field:
+            raise ValueError("this kernel cannot compute the field (time-varying SampledCurve): use numpy")
+        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
+        status = self._evaluate_batch(*self._head, self.static, *self._tail, X, float(t), float(tie_tolerance),
+                                      Kc, float(tie_atol), float(v_r), int(gain), float(kf), bool(normalized),
+                                      bool(reverse), bool(saturate), F, B, chunks)
+        keys = lay.field_keys_all if with_candidates else lay.field_keys
+        return {k: (B if isb else F)[:, ix] for k, isb, ix in keys}, status
+
+
+_PARALLEL_MIN = 64  # = projection.PARALLEL_MIN_POINTS (checked by the tests); avoids a call below it
+
+
+class _Layout:
+    """Columns of the output rows (``projection.layout``) as (key, is_bool, index) triples."""
+
+    __slots__ = ("WF_project", "WF_field", "WB_project", "WB_field", "project_keys", "field_keys",
+                 "field_keys_all")
+
+    def __init__(self, n, K):
+        from .projection import layout
+
+        lay = layout(n, K)
+        f, b = lay["F"], lay["B"]
+        self.WF_project, self.WF_field = lay["WF_project"], lay["WF_field"]
+        self.WB_project, self.WB_field = lay["WB_project"], lay["WB_field"]
+        def cols(names, table, isb, rename=None):
+            return [((rename or {}).get(k, k), isb, table[k]) for k in names]
+
+        proj = cols(("s", "point", "distance_vector", "distance"), f, False) + cols(("ambiguous",), b, True)
+        cand = (cols(("candidates_s", "candidates_distance"), f, False)
+                + cols(("at_endpoint", "tied", "continuum"), b, True))
+        # the field's keys are those of VectorField._sample: the closest point is "closest_point"
+        fld = (cols(("psi", "convergence", "traversal", "feedforward", "tangent", "eta", "s", "point",
+                     "distance_vector", "distance"), f, False, {"point": "closest_point"})
+               + cols(("at_end", "saturated", "ambiguous"), b, True))
+        self.project_keys = tuple(proj + cand)
+        self.field_keys = tuple(fld)
+        self.field_keys_all = tuple(fld + cand)
+
+
+# --------------------------------------------------------------------------------------
+# Building kernels
+# --------------------------------------------------------------------------------------
+
+def _periods_array(curve):
+    if curve.periods is None:
+        return np.zeros(curve.dim)
+    return np.array([0.0 if T is None else float(T) for T in curve.periods])
+
+
+def _sampled_kernel(curve, t):
+    from ..projection import _coarse_geometry
+
+    spline, grid, coarse = curve._geometry(t)
+    periods = _periods_array(curve)
+    if curve.is_static:
+        _, _, spacing, scale = _coarse_geometry(curve, t)
+    else:
+        from .curves import measure_coarse
+
+        pts = np.ascontiguousarray(coarse, dtype=np.float64)
+        spacing, scale = measure_coarse(pts, curve.closed, periods, bool(np.any(periods > 0.0)))
+    return Kernel(kind=0, closed=curve.closed, dynamic=False, static=curve.is_static, params=np.zeros(0),
+                  knots=spline.knots, coef=spline.coef, offset=spline.offset, grid=grid, pts=coarse,
+                  periods=periods, s_range=curve.s_range, spacing=spacing, scale=scale,
+                  t=None if curve.is_static else t, supports_field=curve.is_static)
+
+
+def _formula_kernel(curve, t, spec):
+    from ..projection import _coarse_geometry
+    from .curves import KIND_CODES, KIND_SADDLE
+
+    name, params = spec
+    kind = KIND_CODES.get(name)
+    if kind is None:
+        return None
+    periods = _periods_array(curve)
+    if curve.is_static:
+        grid, pts, spacing, scale = _coarse_geometry(curve, t)
+        dynamic = False
+    elif kind == KIND_SADDLE:
+        grid = curve._grid()
+        pts = np.stack([np.cos(grid), np.sin(grid)], axis=-1)  # the basis of the samples at t
+        spacing = scale = 0.0  # computed at each t by the kernel
+        dynamic = True
+    else:
+        return None
+    return Kernel(kind=kind, closed=curve.closed, dynamic=dynamic, static=curve.is_static,
+                  params=np.array(params, dtype=np.float64), knots=np.zeros(0), coef=np.zeros((4, 0, curve.dim)),
+                  offset=np.zeros(curve.dim), grid=grid, pts=pts, periods=periods, s_range=curve.s_range,
+                  spacing=spacing, scale=scale, t=None, supports_field=True)
+
+
+def kernel_for(curve, t: float = 0.0) -> Kernel | None:
+    """The compiled kernel's data for ``curve`` at time ``t`` (a float), or None.
+
+    None when numba is unavailable (:func:`available`), or for a curve whose geometry
+    only Python can evaluate (a user's :class:`~curvefield.curves.ParametricCurve`, any
+    other Curve subclass). Kernels of static curves and of library formulas are valid
+    at every time and memoized on the curve (a pure cache, like the numpy path's
+    coarse geometry); that of a time-varying SampledCurve holds its spline at ``t``
+    (the last one is memoized).
+    """
+    memo = curve.__dict__.get(_MEMO)
+    if memo is not None and (memo.t is None or memo.t == t):
+        return memo
+    if not available():
+        return None
+    if type(curve) is SampledCurve:
+        k = _sampled_kernel(curve, t)
+    elif type(curve) is ParametricCurve and getattr(curve, "_kernel_spec", None) is not None:
+        k = _formula_kernel(curve, t, curve._kernel_spec)
+    else:
+        return None
+    if k is not None:
+        curve.__dict__[_MEMO] = k
+    return k
+
+
+GAIN_CODES = {ArctanGain: 0, RationalGain: 1}  # = field.GAIN_ARCTAN, field.GAIN_RATIONAL (tested)
+
+
+def gain_code(gain) -> int | None:
+    """The compiled code of a gain (exactly ArctanGain or RationalGain), or None."""
+    return GAIN_CODES.get(type(gain))
+
+
+def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: float = 0.0):
+    """``VectorField._sample(X, t, None)`` compiled, or None when unsupported.
+
+    Parameters
+    ----------
+    field : VectorField
+    X : (N, n) float64
+    t : float
+    with_candidates : bool
+        Also return the projection's ``at_endpoint, candidates_s, candidates_distance,
+        tied, continuum`` (what ``_choose_by_previous`` needs).
+
+    Returns
+    -------
+    dict or None
+        Exactly the keys of ``VectorField._sample`` (``psi, convergence, traversal,
+        feedforward, eta, distance, tangent, at_end, saturated, ambiguous,
+        distance_vector, closest_point, s``; ``distance`` is the field's ``|D|``, also the
+        projection's), plus the five above when ``with_candidates``. Arrays of shape
+        ``(N,)`` or ``(N, n)`` (views of two row buffers). None when the curve, the gain
+        (not exactly ArctanGain/RationalGain) or the feedforward mode ('resolve' on a
+        moving curve) is not supported: use the numpy path.
+
+    Raises
+    ------
+    AssumptionError, DegenerateCurveError
+        Exactly as the numpy path (which is re-run on the compiled closest points to raise).
+    """
+    k = kernel_for(field.curve, t)
+    if k is None or not k.supports_field:
+        return None
+    gain = field.gain
+    code = GAIN_CODES.get(type(gain))
+    if code is None or (not k.static and field.feedforward != "auto"):
+        return None
+    out, status = k.evaluate(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
+                             field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates,
+                             tie_atol, with_candidates)
+    if status:
+        # The numpy kernel raises with its full message (degenerate tangent first); if it
+        # does not (a borderline case decided the other way by round-off), its values stand.
+        ends = k.project(X, t, field.tie_tolerance, field.max_candidates, tie_atol)["at_endpoint"]
+        out.update(field._components(np.ascontiguousarray(X, dtype=np.float64), t, out["s"],
+                                     out["distance_vector"], ends))
+    return out

@@ -1,0 +1,221 @@
+"""Compiled field components (eqs. 19-25) at given closest points, and the fused kernel.
+
+``components_point`` repeats ``VectorField._components`` with ``_tangent``,
+``_terminal``, ``_feedforward_term`` (analytic ``dr/dt`` of a library formula; zero for
+static curves) and ``_normalize``, for the gains :class:`~curvefield.gains.ArctanGain`
+(``GAIN_ARCTAN``) and :class:`~curvefield.gains.RationalGain` (``GAIN_RATIONAL``).
+``evaluate_batch`` runs the closest point and the components in one call.
+
+Errors are not raised here: a point whose tangent vanishes gets the ``degenerate``
+flag, and with ``saturate=False`` a point where Assumption 3 fails gets the ``fast``
+flag; the return value tells the caller to raise (by re-running the numpy kernel,
+which raises with its full message).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import njit, prange
+from .curves import evaluate, time_factors, velocity
+from .projection import REFINE_TOL, is_periodic, prepare, project_point, scratch
+
+__all__ = ["GAIN_ARCTAN", "GAIN_RATIONAL", "STATUS_FAST", "STATUS_DEGENERATE", "components_point",
+           "evaluate_batch"]
+
+GAIN_ARCTAN = 0
+GAIN_RATIONAL = 1
+
+#: Bits of ``evaluate_batch``'s return value.
+STATUS_FAST = 1  # some point has |Psi_T| >= v_r and on_fast_curve is 'raise'
+STATUS_DEGENERATE = 2  # some closest point has a vanishing tangent
+
+_OPTS = dict(cache=True, nogil=True, error_model="numpy")
+_TWO_OVER_PI = 2.0 / np.pi
+
+
+@njit(**_OPTS)
+def _gain(code, kf, D, terminal):
+    """``(G(D), H(D))``; ``H = 0`` at the terminal endpoint."""
+    if code == GAIN_ARCTAN:
+        kd = kf * D
+        g = _TWO_OVER_PI * math.atan(kf * D)
+        if terminal:
+            return g, 0.0
+        one_minus_g = _TWO_OVER_PI * math.atan2(1.0, kd)
+        return g, math.sqrt(one_minus_g * (1.0 + g))
+    h = math.hypot(D, kf)
+    g = D / h
+    if terminal:
+        return g, 0.0
+    return g, kf / h
+
+
+@njit(**_OPTS)
+def _positive_root(a, b, c):
+    """``field._positive_root`` for scalars."""
+    root = math.sqrt(b * b + a * c)
+    if b >= 0.0:
+        eta = c / (b + root)
+    else:
+        eta = (root - b) / a
+    if a > 0.0 and math.isfinite(eta):
+        return eta
+    return 0.0
+
+
+@njit(**_OPTS)
+def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, offset, closed, static,
+                     s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, out, o):
+    """The field's parts at one point with closest point ``s``, ``D = Dvec``.
+
+    Writes ``psi``, ``convergence``, ``traversal``, ``feedforward``, ``tangent`` (n each,
+    from column ``o`` of ``out``) and ``eta`` (column ``o + 5 n``). Returns
+    ``(distance, at_end, saturated, fast, degenerate)``. ``tf`` are the curve's time
+    factors (``curves.time_factors``); ``work`` is scratch ``(4, n)``.
+    """
+    n = x.shape[0]
+    L = s1 - s0
+    r = work[0]
+    d1 = work[1]
+    d2 = work[2]
+    v = work[3]
+    evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2)
+    acc = 0.0
+    for j in range(n):
+        acc += d1[j] * d1[j]
+    speed = math.sqrt(acc)
+    tiny = 1e-12 * max(1.0, scale) / L
+    degenerate = speed <= tiny
+    sign = -1.0 if reverse else 1.0
+    o_psi, o_g, o_h, o_t, o_T, o_eta = o, o + n, o + 2 * n, o + 3 * n, o + 4 * n, o + 5 * n
+    for j in range(n):
+        out[o_T + j] = sign * d1[j] / speed if not degenerate else 0.0
+    acc = 0.0
+    for j in range(n):
+        acc += Dvec[j] * Dvec[j]
+    dist = math.sqrt(acc)
+    end = s0 if reverse else s1
+    terminal = at_endpoint and abs(s - end) <= 4.0 * REFINE_TOL * L
+    G, H = _gain(gain, kf, dist, terminal)
+    for j in range(n):
+        Dhat = Dvec[j] / dist if dist > 0.0 else 0.0
+        out[o_g + j] = -G * Dhat
+        out[o_h + j] = H * out[o_T + j]
+    # feedforward Psi_T = Pi_T dr/dt (eq. 21)
+    if static:
+        for j in range(n):
+            out[o_t + j] = 0.0
+    else:
+        velocity(kind, params, s, tf, v)
+        Tv = 0.0
+        for j in range(n):
+            Tv += out[o_T + j] * v[j]
+        for j in range(n):
+            out[o_t + j] = v[j] - out[o_T + j] * Tv
+    # eta (eq. 24) and Psi (eq. 25)
+    saturated = False
+    fast = False
+    if not normalized:
+        eta = v_r
+        for j in range(n):
+            out[o_psi + j] = eta * (out[o_g + j] + out[o_h + j]) + out[o_t + j]
+    else:
+        a = 0.0
+        b = 0.0
+        ff2 = 0.0
+        for j in range(n):
+            pS = out[o_g + j] + out[o_h + j]
+            pT = out[o_t + j]
+            a += pS * pS
+            b += pS * pT
+            ff2 += pT * pT
+        c = v_r**2 - ff2
+        if c <= 0.0:
+            if saturate:
+                saturated = True
+            else:
+                fast = True
+        eta = _positive_root(a, b, max(c, 0.0))
+        if saturated:
+            nrm = math.sqrt(ff2)
+            for j in range(n):
+                out[o_psi + j] = v_r * out[o_t + j] / nrm
+            eta = 0.0
+        else:
+            for j in range(n):
+                out[o_psi + j] = eta * (out[o_g + j] + out[o_h + j]) + out[o_t + j]
+    out[o_eta] = eta
+    return dist, terminal, saturated, fast, degenerate
+
+
+@njit(**_OPTS)
+def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
+                   periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                   v_r, gain, kf, normalized, reverse, saturate, F, B):
+    """Rows ``lo:hi`` of a batch, with their own scratch."""
+    n = X.shape[1]
+    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, n)
+    o = 2 + 2 * n + 2 * K
+    for i in range(lo, hi):
+        frow = F[i]
+        brow = B[i]
+        project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                      s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                      d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow)
+        dist, terminal, saturated, fast, degenerate = components_point(
+            X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
+            static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, o)
+        frow[1] = dist
+        brow[3 + K] = terminal
+        brow[4 + K] = saturated
+        brow[5 + K] = fast
+        brow[6 + K] = degenerate
+
+
+@njit(parallel=True, **_OPTS)
+def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
+                   s0, s1, spacing, scale, centre, bT, bsq, X, t, tie_tolerance, K, tie_atol,
+                   v_r, gain, kf, normalized, reverse, saturate, F, B, chunks):
+    """Closest points and the field's parts at ``X (N, n)``, in one call.
+
+    The arguments up to ``tie_atol`` are those of
+    :func:`curvefield._compiled.projection.project_batch`, plus ``static`` (the curve does
+    not move: ``Psi_T = 0``; otherwise ``dr/dt`` is the formula's). Then the field:
+    ``v_r`` (> 0), ``gain`` (``GAIN_ARCTAN`` or ``GAIN_RATIONAL``), ``kf``, ``normalized``,
+    ``reverse``, and ``saturate`` (``on_fast_curve == 'saturate'``). ``F (N, WF_field)``
+    and ``B (N, WB_field)`` receive the rows of :func:`~curvefield._compiled.projection.layout`;
+    ``chunks`` as in ``project_batch``.
+
+    Returns
+    -------
+    int
+        ``0``, or the bits ``STATUS_FAST`` (Assumption 3 fails somewhere and
+        ``saturate`` is False: the caller must raise) and ``STATUS_DEGENERATE`` (a
+        vanishing tangent: the caller must raise).
+    """
+    N = X.shape[0]
+    periodic = is_periodic(periods)
+    tf = time_factors(kind, params, t)
+    pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
+                                                     pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
+    if chunks <= 1:
+        for c in range(1):  # (an int64 c: the same specialization as below)
+            _evaluate_rows(c, N, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
+                           periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance,
+                           tie_atol, v_r, gain, kf, normalized, reverse, saturate, F, B)
+    else:
+        for c in prange(chunks):
+            _evaluate_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, static, params, knots,
+                           coef, offset, grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT,
+                           bsq, dynamic, K, tie_tolerance, tie_atol, v_r, gain, kf, normalized, reverse, saturate,
+                           F, B)
+    status = 0
+    for i in range(N):
+        if B[i, 5 + K]:
+            status |= STATUS_FAST
+        if B[i, 6 + K]:
+            status |= STATUS_DEGENERATE
+    return status

@@ -1,0 +1,25 @@
+"""Shared test configuration: the core modules carry the ``core`` marker.
+
+The README's test command runs the whole suite, then the ``core`` tests again with
+``CURVEFIELD_NO_COMPILED=1`` so that the compiled and the numpy paths both pass them.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+CORE_MODULES = {
+    "test_curves.py",
+    "test_projection.py",
+    "test_field.py",
+    "test_gains.py",
+    "test_analysis.py",
+    "test_letters.py",
+    "test_properties.py",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in CORE_MODULES:
+            item.add_marker(pytest.mark.core)
