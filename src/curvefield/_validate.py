@@ -6,6 +6,7 @@ the argument, what was expected and what was given (shape, finiteness, range).
 
 from __future__ import annotations
 
+import math
 import numbers
 from typing import Iterable, Sequence
 
@@ -54,12 +55,17 @@ MAX_COORDINATE = 1e150
 def as_points(value, n: int, name: str = "x") -> np.ndarray:
     """Points of dimension ``n`` on the last axis: shape ``(..., n)``, finite float64,
     with coordinates of magnitude at most ``MAX_COORDINATE``."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim >= 1 and value.shape[-1] == n:
+        # The common case in a control loop, checked with one reduction: max|x| is NaN
+        # or inf exactly when x is not finite.
+        if value.size == 0 or np.max(np.abs(value)) <= MAX_COORDINATE:
+            return value
     a = as_finite_array(value, name, ndim_min=1)
     if a.shape[-1] != n:
         raise ValueError(
             f"{name} must have shape (..., {n}) to match the curve's dimension {n}, got shape {a.shape}"
         )
-    if a.size and np.max(np.abs(a)) > MAX_COORDINATE:
+    if a.size and not np.max(np.abs(a)) <= MAX_COORDINATE:
         raise ValueError(
             f"{name} has a coordinate of magnitude {np.max(np.abs(a)):.3g}, beyond {MAX_COORDINATE:.0e}: "
             "squared distances would overflow"
@@ -76,6 +82,8 @@ def as_bool(value, name: str) -> bool:
 
 def as_time(value, name: str = "t") -> float:
     """A finite real scalar time."""
+    if type(value) is float and math.isfinite(value):  # the common case, fast
+        return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.ndarray)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     a = np.asarray(value, dtype=np.float64)

@@ -160,7 +160,8 @@ class VectorField:
     # ----- public API -----
     def __call__(self, x, t: float = 0.0) -> np.ndarray:
         """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
-        return self.evaluate(x, t).psi
+        X, t, shape = self._inputs(x, t)
+        return np.array(self._sample(X, t, None)["psi"]).reshape(shape + (self.curve.dim,))
 
     def evaluate(self, x, t: float = 0.0, prev=None) -> FieldSample:
         """The field and all its parts at ``x (..., n)``.
