@@ -22,6 +22,7 @@ __all__ = [
     "as_finite_array",
     "as_bool",
     "as_periods",
+    "as_rng",
 ]
 
 
@@ -144,3 +145,14 @@ def as_periods(value, n: int, name: str = "periods") -> tuple[float | None, ...]
     if all(p is None for p in out):
         return None
     return tuple(out)
+
+
+def as_rng(seed, name: str = "seed") -> np.random.Generator:
+    """A numpy Generator from ``None``, a non-negative integer or a Generator."""
+    if seed is None or isinstance(seed, np.random.Generator):
+        return np.random.default_rng(seed)
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"{name} must be None, an integer or a numpy Generator, got {type(seed).__name__}")
+    if int(seed) < 0:
+        raise ValueError(f"{name} must be >= 0, got {int(seed)}")
+    return np.random.default_rng(int(seed))

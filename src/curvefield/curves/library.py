@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_finite_array, as_positive
-from .letters import LETTERS, letter_points
+from .letters import letter_points
 from .parametric import ParametricCurve
 from .sampled import SampledCurve
 

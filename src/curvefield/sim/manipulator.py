@@ -69,7 +69,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_finite_array, as_int, as_nonnegative, as_positive
+from .._validate import as_finite_array, as_int, as_nonnegative, as_positive, as_rng
 from ..curves.sampled import SampledCurve
 from ..errors import AssumptionError
 from ..field import VectorField
@@ -892,16 +892,6 @@ class ManipulatorResult(SimulationResult):
         return ax
 
 
-def _as_seed(seed):
-    if seed is None or isinstance(seed, np.random.Generator):
-        return np.random.default_rng(seed)
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"seed must be None, an integer or a numpy Generator, got {type(seed).__name__}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {int(seed)}")
-    return np.random.default_rng(int(seed))
-
-
 def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleTask(), v_r: float = 1.0,
                          kf: float = 5.0, path: JointPath | None = None,
                          params: ManipulatorParams = ManipulatorParams(), torque_noise: float = 0.0, seed=None,
@@ -970,7 +960,7 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
     v_r = as_positive(v_r, "v_r")
     kf = as_positive(kf, "kf")
     sigma = as_nonnegative(torque_noise, "torque_noise")
-    rng = _as_seed(seed)
+    rng = as_rng(seed)
     cap = as_int(max_steps, "max_steps", minimum=1)
     if path is None:
         if not isinstance(task, CircleTask):

@@ -34,12 +34,11 @@ exact ``R(s)`` inside the step (see :func:`quadrotor_step`).
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_time
+from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_time, as_rng
 from ..errors import AssumptionError
 from ..field import VectorField
 from .result import SimulationResult
@@ -756,16 +755,6 @@ class QuadrotorResult(SimulationResult):
         return ax
 
 
-def _as_seed(seed):
-    if seed is None or isinstance(seed, np.random.Generator):
-        return np.random.default_rng(seed)
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"seed must be None, an integer or a numpy Generator, got {type(seed).__name__}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {int(seed)}")
-    return np.random.default_rng(int(seed))
-
-
 def simulate_quadrotor(field: VectorField, p0, duration: float, *, params: QuadrotorParams = QuadrotorParams(),
                        controller: QuadrotorController = QuadrotorController(), dt: float = 0.025, v0=None,
                        R0=None, sigma_tau: float = 0.0, sigma_omega: float = 0.0, seed=None,
@@ -855,7 +844,7 @@ def simulate_quadrotor(field: VectorField, p0, duration: float, *, params: Quadr
         R = U @ Vt
     s_tau = as_nonnegative(sigma_tau, "sigma_tau")
     s_omega = as_nonnegative(sigma_omega, "sigma_omega")
-    rng = _as_seed(seed)
+    rng = as_rng(seed)
     cap = as_int(max_steps, "max_steps", minimum=1)
 
     n_needed = max(1, int(math.ceil(duration / dt - 1e-9)))
