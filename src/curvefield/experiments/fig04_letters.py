@@ -119,9 +119,12 @@ def run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None) -> dict
     arrows = cfg.arrows ** 2
     med_b = float(np.median(list(batched.values())))
     med_s = float(np.median(list(single.values())))
+    from .. import _compiled
+
+    engine = "the compiled kernels (numba)" if _compiled.available() else "the NumPy path"
     hw = ("different hardware and software: the paper used MATLAB R2016a on a 3rd-generation Core i7, "
-          "presumably one arrow at a time; ours is NumPy on this machine (see the header), timed while the other "
-          "experiments run, so other load on the machine inflates it (rerun --only letters on an idle machine)")
+          f"presumably one arrow at a time; ours is {engine} on this machine (see the header), timed while the "
+          "other experiments run, so other load on the machine inflates it (rerun --only letters on an idle machine)")
     rows = [
         row("letters", "points per letter", POINTS, POINTS, "", "agrees (the paper's value)"),
         row("letters", f"time per arrow, batched over the {arrows} arrows of a grid (median of 4 letters)",
