@@ -1,9 +1,11 @@
-"""The command line, ``curvefield``: a thin layer over :mod:`curvefield.experiments`.
+"""The command line, ``curvefield``: a thin layer over :mod:`curvefield.experiments` and
+:mod:`curvefield.bench`.
 
 ``main(argv) -> int`` parses the arguments and calls the public API; it returns the exit
-status (0: done, every selected experiment ran or is "not available"; 1: an experiment
-failed; 2: a usage error, e.g. an unknown experiment name; 130: interrupted). ``--help``
-exits with 0 as every argparse program does.
+status (0: done, every selected experiment ran or is "not available", every benchmark
+case was measured; 1: an experiment or a benchmark case failed; 2: a usage error, e.g. an
+unknown experiment name; 130: interrupted). ``--help`` exits with 0 as every argparse
+program does.
 """
 
 from __future__ import annotations
@@ -19,6 +21,16 @@ examples:
   curvefield reproduce --quick --out /tmp/repro   coarse grids and short flights (under a minute)
   curvefield reproduce --only letters flights --seed 3
   curvefield reproduce --list                     the experiments and the figures they make
+  curvefield bench                                the speed table: ours, the targets, the paper's algorithm, UAIBot
+  curvefield bench --quick --json bench.json      reduced sizes (seconds), and the numbers as JSON
+"""
+
+_BENCH_HELP = """\
+Measure the speed targets in one process (medians over repeats): the field on the letter U
+of Fig. 4 and on the deforming saddle of eq. (55) (built in, and as a user's numpy curve), a
+long sampled curve, the memory of a 1e6-point call, the first call after import and the
+import. Prints ours next to the target (PASS/FAIL), the paper's algorithm of Sec. VI-A run
+on the same points, and UAIBot when it is installed; --json writes the same numbers.
 """
 
 _REPRODUCE_HELP = """\
@@ -60,8 +72,8 @@ def _positive_int(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``curvefield`` (its subcommand: ``reproduce``)."""
-    from . import __version__
+    """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``)."""
+    from . import __version__, bench
 
     parser = _Parser(prog="curvefield", description="Constructive time-varying vector fields (Rezende, Goncalves, "
                      "Pimenta, IEEE T-RO 2022).", epilog=_EXAMPLES,
@@ -82,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     rep.add_argument("--list", action="store_true", help="list the experiments and exit")
     rep.set_defaults(handler=_reproduce, parser=rep)
+    ben = sub.add_parser("bench", help="the speed benchmark against the targets, the paper's algorithm and UAIBot",
+                         description=_BENCH_HELP, epilog=_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    bench.add_arguments(ben)
+    ben.set_defaults(handler=_bench, parser=ben)
     return parser
 
 
@@ -166,3 +182,13 @@ def _reproduce(args, argv) -> int:
         print(f"{o.name:12s} {o.status:14s} {o.seconds:7.1f} s  {extra}")
     print(f"wrote {res.report} and {res.summary} ({res.settings['seconds']:.1f} s)")
     return 0 if res.ok else 1
+
+
+def _bench(args, argv) -> int:
+    from . import bench
+
+    try:
+        return bench.run_from_args(args)
+    except KeyboardInterrupt:
+        print("curvefield bench: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,109 @@
+"""`curvefield bench --quick`: every case is measured and written as JSON with finite numbers.
+
+No timing is asserted here (DESIGN.md rule 9: speed is read from the benchmark's table,
+ratios against a baseline run in the same process, never from timed tests).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from curvefield.bench import paper_field, saddle_formula, user_saddle
+from curvefield.cli import main
+
+CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
+         "user_saddle_single", "sampled_ratio", "memory", "first_call", "import")
+
+
+def _numbers(obj):
+    """Every int/float in a JSON tree (bools excluded)."""
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return
+    if isinstance(obj, (int, float)):
+        yield obj
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _numbers(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _numbers(v)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bench") / "bench.json"
+    code = main(["bench", "--quick", "--json", str(path)])
+    return code, json.loads(path.read_text(encoding="utf-8"))
+
+
+def test_quick_run_writes_every_case_with_finite_numbers(quick):
+    code, res = quick
+    assert code == 0, res["errors"]
+    assert res["errors"] == []
+    assert [c["id"] for c in res["cases"]] == list(CASES)
+    for c in res["cases"]:
+        assert c["error"] is None, c
+        assert math.isfinite(c["ours"]) and c["ours"] >= 0.0, c
+        assert math.isfinite(c["target"]) and c["target"] > 0.0, c
+        assert c["passed"] in (True, False)
+        assert c["measure"] and c["case"]
+    assert all(math.isfinite(v) for v in _numbers(res))
+
+
+def test_quick_run_has_the_baseline_the_peer_column_and_the_machine(quick):
+    _, res = quick
+    by_id = {c["id"]: c for c in res["cases"]}
+    for cid in CASES[:6]:  # the field cases carry the paper's algorithm and our speed-up over it
+        c = by_id[cid]
+        assert c["baseline"] > 0.0 and c["speedup"] > 0.0 and c["baseline_n"] >= 1
+        agree = c["extra"]["baseline_agreement"]
+        assert agree["min_cos"] > 0.99  # both compute the same field
+    peer = res["peer"]
+    assert peer["name"] == "UAIBot"
+    if peer["available"]:
+        assert by_id["letter_batch"]["peer"] == peer["us_per_call"]
+        assert peer["angle_same_gain_deg"]["median"] < 5.0
+    else:
+        assert peer["reason"]
+    m = res["machine"]
+    for key in ("cpu", "cores", "python", "numpy", "date"):
+        assert m[key]
+    assert "| case | measure | ours | target | mark |" in res["table"]
+    assert res["quick"] is True
+
+
+def test_bench_usage_errors_return_2(capsys):
+    assert main(["bench", "--repeats", "0"]) == 2
+    assert "expected an integer >= 1" in capsys.readouterr().err
+    assert main(["bench", "--bogus"]) == 2
+
+
+def test_paper_baseline_agrees_with_a_closed_form():
+    """The paper's algorithm on the unit circle: at (2, 0), D = 1, psi = G (-1, 0) + H (0, 1)."""
+
+    def circle(s, t):
+        return np.stack([np.cos(s), np.sin(s)], axis=-1)
+
+    psi = paper_field(circle, np.array([2.0, 0.0]), 0.0, v_r=1.0, kf=1.0, static=True)
+    G = 2.0 / np.pi * np.arctan(1.0)
+    np.testing.assert_allclose(psi, [-G, np.sqrt(1.0 - G * G)], atol=1e-5)
+
+
+def test_user_saddle_is_the_saddle_of_eq_55():
+    from curvefield.curves import deforming_saddle
+
+    c, ref = user_saddle(), deforming_saddle()
+    assert getattr(c, "_kernel_spec", None) is None  # a user's curve: the numpy path
+    s = np.linspace(0.0, 2.0 * np.pi, 17)
+    for t in (0.0, 10.0, 37.5):
+        np.testing.assert_allclose(c.evaluate(s, t), ref.evaluate(s, t), atol=1e-12)
+        np.testing.assert_allclose(c.derivative(s, t), ref.derivative(s, t), atol=1e-12)
+        np.testing.assert_allclose(c.time_derivative(s, t), ref.time_derivative(s, t), atol=1e-12)
+    r, dr_ds, dr_dt = saddle_formula()
+    h = 1e-6
+    np.testing.assert_allclose((r(s + h, 10.0) - r(s - h, 10.0)) / (2 * h), dr_ds(s, 10.0), atol=1e-7)
+    np.testing.assert_allclose((r(s, 10.0 + h) - r(s, 10.0 - h)) / (2 * h), dr_dt(s, 10.0), atol=1e-7)
