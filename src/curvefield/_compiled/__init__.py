@@ -88,17 +88,27 @@ class Kernel:
         Whether :meth:`evaluate` can compute the field's parts (False for a time-varying
         SampledCurve, whose ``dr/dt`` is not defined: its feedforward term re-solves
         the closest point at shifted times, on the numpy path).
+    indexed : bool
+        Whether :meth:`project` runs the coarse stage through the exact bounding
+        hierarchy of the samples (:func:`~curvefield._compiled.projection.build_index`):
+        the same results as the scan of all ``m`` samples, in time ~ log m per point.
+        Built for a static curve on R^n (``static``, no period) with
+        ``m >= projection.INDEX_MIN_SAMPLES``, unless the constructor's ``index``
+        says otherwise; a torus or a time-varying curve always scans. :meth:`evaluate`
+        (the field) scans in every case.
+    caps, ranges : ndarray
+        The index (empty when not ``indexed``).
     """
 
     __slots__ = ("kind", "closed", "dynamic", "static", "params", "knots", "coef", "offset", "grid", "pts",
                  "periods", "s0", "s1", "spacing", "scale", "centre", "bT", "bsq", "dim", "m", "t",
-                 "supports_field", "_layouts", "_head", "_tail", "_project_batch", "_evaluate_batch",
-                 "_chunks_for")
+                 "supports_field", "indexed", "caps", "ranges", "_layouts", "_head", "_tail",
+                 "_index_args", "_project_batch", "_evaluate_batch", "_chunks_for")
 
     def __init__(self, *, kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
-                 s_range, spacing, scale, t, supports_field):
+                 s_range, spacing, scale, t, supports_field, index=None):
         from .field import evaluate_batch
-        from .projection import chunks_for, expanded_terms, project_batch
+        from .projection import INDEX_MIN_SAMPLES, build_index, chunks_for, expanded_terms, project_batch
 
         f8 = np.float64
         self.kind = int(kind)
@@ -123,18 +133,32 @@ class Kernel:
             self.centre, self.bT, self.bsq = expanded_terms(self.pts, bool(np.any(self.periods > 0.0)))
         self.t = t
         self.supports_field = bool(supports_field)
+        # The exact index of static samples on R^n (the coarse stage in ~log m per point).
+        # Not for a torus (wrapped differences), nor a moving curve (its kernel is re-made at
+        # each t, the scan costs less than building the index would).
+        can_index = self.static and not self.dynamic and not bool(np.any(self.periods > 0.0)) and self.m >= 2
+        if index is None:
+            index = self.m >= INDEX_MIN_SAMPLES
+        self.indexed = bool(index) and can_index
+        if self.indexed:
+            self.caps, self.ranges = build_index(self.bT, self.bsq)
+            step_s = float(np.max(np.diff(self.grid)))  # = project_point's lazily measured step
+        else:
+            self.caps, self.ranges = np.zeros((0, 2 * self.dim + 3)), np.zeros((0, 2), np.int64)
+            step_s = -1.0
         self._layouts = {}
         # the calls' leading arguments, built once
         self._head = (self.kind, self.closed, self.dynamic)
         self._tail = (self.params, self.knots, self.coef, self.offset, self.grid, self.pts, self.periods,
                       self.s0, self.s1, self.spacing, self.scale, self.centre, self.bT, self.bsq)
+        self._index_args = (self.caps, self.ranges, step_s)
         self._project_batch = project_batch
         self._evaluate_batch = evaluate_batch
         self._chunks_for = chunks_for
 
     def __repr__(self) -> str:
         return (f"Kernel(kind={self.kind}, n={self.dim}, m={self.m}, closed={self.closed}, "
-                f"dynamic={self.dynamic}, static={self.static})")
+                f"dynamic={self.dynamic}, static={self.static}, indexed={self.indexed})")
 
     def _prologue(self, X, t, K, field):
         if self.t is not None and t != self.t:
@@ -159,8 +183,8 @@ class Kernel:
         finite with ``n`` columns, ``t`` and the tolerances floats, ``K >= 1`` an int.
         """
         X, Kc, lay, F, B, chunks = self._prologue(X, t, K, False)
-        self._project_batch(*self._head, *self._tail, X, float(t), float(tie_tolerance), Kc, float(tie_atol),
-                            F, B, chunks)
+        self._project_batch(*self._head, *self._tail, *self._index_args, X, float(t), float(tie_tolerance), Kc,
+                            float(tie_atol), F, B, chunks)
         return {k: (B if isb else F)[:, ix] for k, isb, ix in lay.project_keys}
 
     def evaluate(self, X, t, v_r: float, gain: int, kf: float, normalized: bool = True, reverse: bool = False,
@@ -246,7 +270,8 @@ def _periods_array(curve):
     return np.array([0.0 if T is None else float(T) for T in curve.periods])
 
 
-def _sampled_kernel(curve, t):
+def _sampled_kernel(curve, t, index=None):
+    """The kernel of a SampledCurve at ``t``; ``index`` as in :class:`Kernel` (None: by ``m``)."""
     from ..projection import _coarse_geometry
 
     spline, grid, coarse = curve._geometry(t)
@@ -261,10 +286,11 @@ def _sampled_kernel(curve, t):
     return Kernel(kind=0, closed=curve.closed, dynamic=False, static=curve.is_static, params=np.zeros(0),
                   knots=spline.knots, coef=spline.coef, offset=spline.offset, grid=grid, pts=coarse,
                   periods=periods, s_range=curve.s_range, spacing=spacing, scale=scale,
-                  t=None if curve.is_static else t, supports_field=curve.is_static)
+                  t=None if curve.is_static else t, supports_field=curve.is_static, index=index)
 
 
-def _formula_kernel(curve, t, spec):
+def _formula_kernel(curve, t, spec, index=None):
+    """The kernel of a library formula; ``index`` as in :class:`Kernel` (None: by ``m``)."""
     from ..projection import _coarse_geometry
     from .curves import KIND_CODES, KIND_SADDLE
 
@@ -286,7 +312,7 @@ def _formula_kernel(curve, t, spec):
     return Kernel(kind=kind, closed=curve.closed, dynamic=dynamic, static=curve.is_static,
                   params=np.array(params, dtype=np.float64), knots=np.zeros(0), coef=np.zeros((4, 0, curve.dim)),
                   offset=np.zeros(curve.dim), grid=grid, pts=pts, periods=periods, s_range=curve.s_range,
-                  spacing=spacing, scale=scale, t=None, supports_field=True)
+                  spacing=spacing, scale=scale, t=None, supports_field=True, index=index)
 
 
 def kernel_for(curve, t: float = 0.0) -> Kernel | None:

@@ -9,6 +9,15 @@ the refinement by bracketed, safeguarded Newton on ``g(s) = -D^T r'`` (the same
 secant start, acceptance tests, stopping rule and iteration cap as ``refine``), the
 stable sort of the refined candidates, ties, the continuum test and the endpoint flag.
 
+For a static curve on R^n with many samples (``m >= INDEX_MIN_SAMPLES``), the coarse
+stage can go through an exact index instead of the scan (:func:`build_index`, the
+``index`` argument of :func:`project_point`): a hierarchy of capsules over runs of
+consecutive samples, searched by branch and bound with bounds that allow for the
+round-off of the expanded distances. It computes the scan's distances only where they
+can matter and gives the scan's results bit for bit, in time ~ log m per point plus
+the samples within the candidates' margin. A torus (wrapped differences) and a
+time-varying curve (samples re-made at each ``t``) always scan.
+
 Notes
 -----
 Where the arithmetic is not the numpy kernel's, the difference is round-off:
@@ -36,7 +45,8 @@ import numpy as np
 from ._jit import get_num_threads, njit, prange
 from .curves import KIND_SADDLE, coarse_points, difference_norm2, evaluate, measure_coarse, time_factors, wrap
 
-__all__ = ["project_batch", "chunks_for", "layout", "PARALLEL_MIN_POINTS", "REFINE_TOL", "MAX_REFINE_ITER", "FLAT_TOL"]
+__all__ = ["project_batch", "chunks_for", "layout", "build_index", "PARALLEL_MIN_POINTS", "INDEX_MIN_SAMPLES",
+           "REFINE_TOL", "MAX_REFINE_ITER", "FLAT_TOL"]
 
 # The numpy kernel's constants (curvefield.projection), repeated so that this module
 # does not import it; tests check that they agree.
@@ -50,6 +60,8 @@ FLAT_TOL = 1e-12
 PARALLEL_MIN_POINTS = 64
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+# Small helpers of the per-sample loops are inlined at numba's IR level ("always"): as
+# calls, their array arguments cost ~10x the arithmetic.
 
 
 def layout(n: int, K: int) -> dict:
@@ -267,7 +279,7 @@ def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2)
 
 
 # --------------------------------------------------------------------------------------
-# One point
+# Refinement
 # --------------------------------------------------------------------------------------
 
 @njit(**_OPTS)
@@ -351,10 +363,358 @@ def _wrap_s(s, s0, s1, closed):
     return min(max(s, s0), s1)
 
 
+# --------------------------------------------------------------------------------------
+# The exact index of a static curve on R^n: a bounding hierarchy over runs of samples
+# --------------------------------------------------------------------------------------
+
+#: Curves with at least this many coarse samples get the index. Measured (one thread,
+#: 2-D and 3-D curves): below ~1000 samples scan and index cost the same (the
+#: refinement dominates); the index pays 1.4-1.7x at 2048 samples, 2-2.6x at 4096, ~20x
+#: at 1e5. Below it, the library's curves (~1000 samples) keep the plain scan.
+INDEX_MIN_SAMPLES = 2048
+#: Consecutive samples per leaf of the index.
+INDEX_LEAF = 16
+#: Depth cap of the traversal stacks (a tree over 2^60 leaves).
+_STACK = 64
+
+
+def build_index(bT, bsq, leaf: int = INDEX_LEAF):
+    """The bounding hierarchy of :func:`project_point`'s ``index`` over static samples.
+
+    Each node holds a run of consecutive samples ``[start, stop)`` and a capsule that
+    contains them: the chord from the run's first to its last sample, and a radius, the
+    largest distance of the run's samples from the chord. For a smooth curve the radius
+    of a run of length ``l`` is ~ ``l^2 kappa / 8`` (a box would be loose by ~ ``l``), so
+    the bounds stay tight where the distance to the curve is flat (far away, near a
+    centre of curvature); across a corner it degrades to a ball around the run.
+
+    Parameters
+    ----------
+    bT : float64 (n, m)
+        The samples about their mean, transposed (``expanded_terms``): the index bounds
+        exactly the vectors whose expanded distances the coarse stage computes.
+    bsq : float64 (m,)
+        Their squared norms (``expanded_terms``).
+    leaf : int
+        Consecutive samples per leaf.
+
+    Returns
+    -------
+    caps : float64 (M, 2n + 3)
+        Per node: the chord's ends ``p (n)``, ``q (n)``; ``1 / |q - p|^2`` (0 when
+        ``p == q``); the radius; ``max sqrt(bsq)`` over the run (for the round-off bound).
+    ranges : int64 (M, 2)
+        Per node, its run ``[start, stop)`` (``start >= stop``: an empty node).
+
+    Notes
+    -----
+    A complete binary tree in heap order (children of node ``i``: ``2i + 1``, ``2i + 2``);
+    its ``P`` leaves (``P`` a power of two, ``M = 2P - 1``) are nodes ``P - 1 ..``, leaf
+    ``j`` holding samples ``[j leaf, (j + 1) leaf)``; leaves past the last sample (and
+    nodes above only them) are empty.
+    """
+    bT = np.asarray(bT, dtype=np.float64)
+    bsq = np.asarray(bsq, dtype=np.float64)
+    n, m = bT.shape
+    leaf = max(1, int(leaf))
+    nl = max(1, -(-m // leaf))
+    P = 1 << (nl - 1).bit_length()
+    M = 2 * P - 1
+    caps = np.zeros((M, 2 * n + 3))
+    ranges = np.full((M, 2), m, dtype=np.int64)
+    if m == 0:
+        return caps, ranges
+    b = np.ascontiguousarray(bT.T)
+    size, run = P, leaf  # the level of `size` nodes (heap indices size - 1 ..), `run` samples each
+    while size >= 1:
+        used = -(-m // run)  # nonempty nodes of the level
+        starts = np.arange(used, dtype=np.int64) * run
+        stops = np.minimum(starts + run, m)
+        ids = size - 1 + np.arange(used)
+        p, q = b[starts], b[stops - 1]
+        d = q - p
+        L2 = np.einsum("ij,ij->i", d, d)
+        inv = np.where(L2 > 0.0, 1.0 / np.where(L2 > 0.0, L2, 1.0), 0.0)
+        owner = np.arange(m) // run
+        t = np.clip(np.einsum("ij,ij->i", b - p[owner], d[owner]) * inv[owner], 0.0, 1.0)
+        e = b - (p[owner] + t[:, None] * d[owner])
+        dist = np.sqrt(np.einsum("ij,ij->i", e, e))
+        caps[ids, :n] = p
+        caps[ids, n:2 * n] = q
+        caps[ids, 2 * n] = inv
+        caps[ids, 2 * n + 1] = np.maximum.reduceat(dist, starts)
+        caps[ids, 2 * n + 2] = np.sqrt(np.maximum.reduceat(bsq, starts))
+        ranges[ids, 0] = starts
+        ranges[ids, 1] = stops
+        size //= 2
+        run *= 2
+    return caps, ranges
+
+
+@njit(inline="always", **_OPTS)
+def _expanded_d2(asq, xa, bT, bsq, k):
+    """The coarse stage's squared distance to sample ``k``: the expression of
+    :func:`coarse_distances` (expanded form, R^n) for one sample, bit for bit."""
+    n = xa.shape[0]
+    if n == 2:
+        v = asq - 2.0 * (xa[0] * bT[0, k] + xa[1] * bT[1, k]) + bsq[k]
+    elif n == 3:
+        v = asq - 2.0 * (xa[0] * bT[0, k] + xa[1] * bT[1, k] + xa[2] * bT[2, k]) + bsq[k]
+    else:
+        ab = 0.0
+        for j in range(n):
+            ab += xa[j] * bT[j, k]
+        v = asq - 2.0 * ab + bsq[k]
+    return v if v > 0.0 else 0.0
+
+
+@njit(inline="always", **_OPTS)
+def _is_local_min(d2, k, m, closed, v):
+    """The scan's discrete local-minimum rule at sample ``k`` (``v = d2[k]``): strictly
+    below the left neighbour, not above the right one (cyclic when ``closed``)."""
+    if k == 0:
+        if closed:
+            return v < d2[m - 1] and v <= d2[1]
+        return v <= d2[1]
+    if k == m - 1:
+        if closed:
+            return v < d2[m - 2] and v <= d2[0]
+        return v < d2[m - 2]
+    return v < d2[k - 1] and v <= d2[k + 1]
+
+
+@njit(inline="always", **_OPTS)
+def _keep_smallest(v, k, nc, K, cd2, cidx):
+    """The scan's stable insertion of candidate ``(v, k)`` into the ``K`` smallest by
+    ``(d2, index)`` (``k`` arriving in increasing order); returns the new count."""
+    pos = nc
+    while pos > 0 and cd2[pos - 1] > v:
+        pos -= 1
+    if pos >= K:
+        return nc
+    top = nc if nc < K else K - 1
+    for q in range(top, pos, -1):
+        cd2[q] = cd2[q - 1]
+        cidx[q] = cidx[q - 1]
+    cd2[pos] = v
+    cidx[pos] = k
+    return nc + 1 if nc < K else nc
+
+
+@njit(inline="always", **_OPTS)
+def _chord2(xa, caps, node):
+    """The squared distance from ``a`` to the node's chord (the capsule's axis)."""
+    n = xa.shape[0]
+    dot = 0.0
+    for j in range(n):
+        dot += (xa[j] - caps[node, j]) * (caps[node, n + j] - caps[node, j])
+    t = dot * caps[node, 2 * n]
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    acc = 0.0
+    for j in range(n):
+        pj = caps[node, j]
+        e = xa[j] - (pj + t * (caps[node, n + j] - pj))
+        acc += e * e
+    return acc
+
+
+@njit(inline="always", **_OPTS)
+def _ends2(xa, caps, node):
+    """The squared distance from ``a`` to the farther end of the node's chord."""
+    n = xa.shape[0]
+    ap = 0.0
+    aq = 0.0
+    for j in range(n):
+        e = xa[j] - caps[node, j]
+        ap += e * e
+        e = xa[j] - caps[node, n + j]
+        aq += e * e
+    return max(ap, aq)
+
+
+@njit(inline="always", **_OPTS)
+def _reach(v2, slack, sq_err):
+    """The distance ``T`` such that a node whose capsule is farther than ``T`` (chord
+    distance less radius ``> T``) holds no sample with expanded distance ``<= v2``.
+    ``slack``: the distances' round-off; ``sq_err``: that of the squares."""
+    return math.sqrt(v2 + sq_err) + slack
+
+
+@njit(inline="always", **_OPTS)
+def _beyond(acc, rho, T):
+    """Whether a capsule of chord distance ``sqrt(acc)`` and radius ``rho`` is farther than ``T``."""
+    u = T + rho
+    return acc > u * u
+
+
+@njit(**_OPTS)
+def _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound):
+    """The smallest :func:`_expanded_d2` over all samples (branch and bound, nearer chord
+    first). Exact: a node is skipped only when every sample in it is above the best."""
+    n = xa.shape[0]
+    first = caps.shape[0] // 2  # the first leaf
+    best = np.inf
+    T = np.inf
+    stack[0] = 0
+    bound[0] = 0.0
+    top = 1
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        if _beyond(bound[top], caps[node, 2 * n + 1], T):
+            continue
+        if node >= first:
+            improved = False
+            for k in range(ranges[node, 0], ranges[node, 1]):
+                v = _expanded_d2(asq, xa, bT, bsq, k)
+                if v < best:
+                    best = v
+                    improved = True
+            if improved:
+                T = _reach(best, slack, sq_err)
+            continue
+        c1 = 2 * node + 1
+        c2 = c1 + 1
+        a1 = _chord2(xa, caps, c1)
+        if ranges[c2, 0] >= ranges[c2, 1]:  # an empty right child (past the last sample)
+            if not _beyond(a1, caps[c1, 2 * n + 1], T):
+                stack[top] = c1
+                bound[top] = a1
+                top += 1
+            continue
+        a2 = _chord2(xa, caps, c2)
+        if a1 > a2:  # push the farther first: the nearer is taken next
+            c1, c2, a1, a2 = c2, c1, a2, a1
+        if not _beyond(a2, caps[c2, 2 * n + 1], T):
+            stack[top] = c2
+            bound[top] = a2
+            top += 1
+        if not _beyond(a1, caps[c1, 2 * n + 1], T):
+            stack[top] = c1
+            bound[top] = a1
+            top += 1
+    return best
+
+
+@njit(**_OPTS)
+def _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
+                    d2buf, near, cidx, cd2, stack):
+    """The scan's candidates and near samples (:func:`project_point`), through the index:
+    returns ``(nc, nn)``, fills ``cidx[:nc]``, ``near[:nn]`` exactly as the scan does.
+
+    Samples are visited in increasing index (left child first), only in nodes that may
+    hold a sample within ``lim``; each visited leaf's distances, and those of its two
+    index neighbours (for the local-minimum test), go into ``d2buf``.
+    """
+    m = d2buf.shape[0]
+    n = xa.shape[0]
+    lo_d = math.sqrt(lo2)
+    level = (lo_d + margin) ** 2
+    thr = lo_d + 1e3 * flat_tol
+    thr2 = thr * thr
+    lim = max(level, thr2, lo2)
+    T = _reach(lim, slack, sq_err)
+    first = caps.shape[0] // 2
+    nc = 0
+    nn = 0
+    best = -1
+    stack[0] = 0
+    top = 1
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        if ranges[node, 0] >= ranges[node, 1]:
+            continue
+        if _beyond(_chord2(xa, caps, node), caps[node, 2 * n + 1], T):
+            continue
+        if node < first:
+            stack[top] = 2 * node + 2  # right below left: left is taken first
+            stack[top + 1] = 2 * node + 1
+            top += 2
+            continue
+        a = ranges[node, 0]
+        b = ranges[node, 1]
+        for k in range(a, b):
+            d2buf[k] = _expanded_d2(asq, xa, bT, bsq, k)
+        if a > 0:
+            d2buf[a - 1] = _expanded_d2(asq, xa, bT, bsq, a - 1)
+        elif closed:
+            d2buf[m - 1] = _expanded_d2(asq, xa, bT, bsq, m - 1)
+        if b < m:
+            d2buf[b] = _expanded_d2(asq, xa, bT, bsq, b)
+        elif closed:
+            d2buf[0] = _expanded_d2(asq, xa, bT, bsq, 0)
+        for k in range(a, b):  # the scan's loop (project_point), on this run
+            v = d2buf[k]
+            if v > lim:
+                continue
+            if v <= thr2:
+                near[nn] = k
+                nn += 1
+            if best < 0 and v == lo2:
+                best = k
+            elif v > level or not _is_local_min(d2buf, k, m, closed, v):
+                continue
+            nc = _keep_smallest(v, k, nc, K, cd2, cidx)
+    return nc, nn
+
+
+#: Samples probed (evenly spaced in index) before the tree, by :func:`_index_exceeds`.
+_PROBES = 8
+
+
+@njit(**_OPTS)
+def _index_exceeds(xa, asq, slack, sq_err, err, level, bT, bsq, caps, ranges, stack):
+    """Whether some sample has ``sqrt(_expanded_d2) > level``: i.e. the coarse stage's
+    ``dmax <= level`` is False. A few probes first (a closed curve nearly always has a
+    sample far beyond), then the tree farther chord end first, stopping at the first
+    such sample; a node is skipped only when its bound proves every sample within."""
+    m = bT.shape[1]
+    n = xa.shape[0]
+    for q in range(_PROBES):
+        if math.sqrt(_expanded_d2(asq, xa, bT, bsq, (q * m) // _PROBES)) > level:
+            return True
+    # every sample of a node is within level when (farther end + radius + slack)^2 (1 + err)
+    # + sq_err <= level^2, i.e. farther end + radius <= R
+    w = (level * level - sq_err) / (1.0 + err)
+    if w < 0.0:
+        R = -np.inf  # (rounding may take any sample beyond: no node is skipped)
+    else:
+        R = math.sqrt(w) - slack
+    first = caps.shape[0] // 2
+    stack[0] = 0
+    top = 1
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        if ranges[node, 0] >= ranges[node, 1]:
+            continue
+        u = R - caps[node, 2 * n + 1]
+        if u >= 0.0 and _ends2(xa, caps, node) <= u * u:
+            continue
+        if node >= first:
+            for k in range(ranges[node, 0], ranges[node, 1]):
+                if math.sqrt(_expanded_d2(asq, xa, bT, bsq, k)) > level:
+                    return True
+            continue
+        c1 = 2 * node + 1
+        c2 = c1 + 1
+        if ranges[c2, 0] < ranges[c2, 1] and _ends2(xa, caps, c2) > _ends2(xa, caps, c1):
+            c1, c2 = c2, c1
+        stack[top] = c2  # the nearer below: the farther is taken first
+        stack[top + 1] = c1
+        top += 2
+    return False
+
+
+# --------------------------------------------------------------------------------------
+# One point
+# --------------------------------------------------------------------------------------
+
 @njit(**_OPTS)
 def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, periods, periodic,
                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                  d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow):
+                  d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow, index=None):
     """Closest point of one query ``x (n,)``; writes one row of F and of B (see :func:`layout`).
 
     ``tf`` are the curve's time factors (``curves.time_factors``), ``direct`` as in
@@ -362,6 +722,44 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     candidate slots (already ``min(max_candidates, m)``). The arguments after
     ``tie_atol`` are scratch: ``d2buf (m,)``, ``near (m,)`` int64, ``cidx (K,)`` int64,
     ``cd2, cs, cd (K,)``, ``perm (K,)`` int64, ``cD, cR (K, n)``, ``work (4, n)``.
+
+    ``index``: omitted (None), the coarse stage scans all ``m`` samples. Or, for a static
+    curve on R^n only (``periodic`` and ``direct`` False), the tuple
+    ``(caps, ranges, step_s, stack, bound)``: :func:`build_index` of ``bT, bsq``, the
+    largest grid interval ``max(diff(grid))``, and int64 / float64 scratch of ``_STACK``
+    entries; the coarse stage then goes through the index, with the same values,
+    candidates and flags as the scan, bit for bit (see the notes). numba prunes the
+    branches on ``index is None`` at compile time: the scanning specialization (the one
+    ``field.evaluate_batch`` calls) is the plain scan.
+
+    Notes
+    -----
+    The index. Each node holds a run of consecutive samples and a capsule containing
+    them (:func:`build_index`). A query (i) finds the smallest sampled distance by branch
+    and bound (:func:`_index_nearest`); (ii) visits, in increasing index, every sample
+    within ``lim`` (the candidates' margin and the flat test's band) and its two index
+    neighbours, and runs the scan's local-minimum and K-smallest rules on them
+    (:func:`_coarse_indexed`); (iii) for a closed curve (when the flat test has not
+    already decided), decides the whole-curve test ``dmax <= level`` by looking for one
+    sample beyond ``level`` (:func:`_index_exceeds`): a full scan only where every sample
+    may be within (the centre of a circle). The distances it computes are those of
+    :func:`coarse_distances` (the same expression per sample, :func:`_expanded_d2`), and
+    a run of samples is skipped only when a bound proves that none of them can matter.
+    Time per point ~ log m plus the samples within the margin (most near a centre of
+    curvature, where the distance to the curve is flat).
+
+    Bounds. A node's samples ``b`` lie in its capsule, so ``|a - b|`` is at least the
+    distance from ``a`` to the chord less the radius, and at most the farther chord end's
+    distance plus the radius. Round-off: the expanded distance
+    ``v = |a|^2 - 2 a.b + |b|^2`` of the stored vectors ``a = x - centre`` and ``b``
+    differs from the exact ``|a - b|^2`` by at most ``(n + 3) eps (|a| + |b|)^2`` (to
+    first order); the computed chord distance and radius (an inexact foot of the
+    perpendicular, and comparing squares, included) by less than
+    ``2 (n + 6) eps (|a| + 2 max|b|)``. The bounds take ``err = 4 (n + 4) eps`` times
+    ``r^2`` off the squares and ``4 err r`` off the distances (``r = |a| + max |b|`` over
+    all samples), several times those, so a node is never skipped by rounding. Far from
+    the curve (``|a|`` >> its size) the slack is wider and more nodes are visited; the
+    result is unchanged.
     """
     m = grid.shape[0]
     n = x.shape[0]
@@ -372,63 +770,82 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     margin = 1.25 * spacing + tie_atol
     flat_tol = FLAT_TOL * scale
 
-    # ----- coarse stage: distances to all samples -----
-    lo2 = coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, work[0], d2buf)
-    lo_d = math.sqrt(lo2)
-    level = (lo_d + margin) ** 2
-    thr = lo_d + 1e3 * flat_tol
-    thr2 = thr * thr
-    # Only samples up to lim matter: candidates (<= level), near ones (<= thr2), the best.
-    lim = max(level, thr2, lo2)
+    if index is None:
+        step_s = -1.0  # the largest grid interval, measured only when a tie needs it
+        # ----- coarse stage: distances to all samples -----
+        lo2 = coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, work[0], d2buf)
+        lo_d = math.sqrt(lo2)
+        level = (lo_d + margin) ** 2
+        thr = lo_d + 1e3 * flat_tol
+        thr2 = thr * thr
+        # Only samples up to lim matter: candidates (<= level), near ones (<= thr2), the best.
+        lim = max(level, thr2, lo2)
 
-    # ----- candidates: discrete local minima within the margin, the K smallest -----
-    nc = 0
-    nn = 0
-    best = -1
-    hi2 = lo2
-    for k in range(m):
-        v = d2buf[k]
-        hi2 = v if v > hi2 else hi2
-        if v > lim:
-            continue
-        if v <= thr2:
-            near[nn] = k
-            nn += 1
-        # the first smallest sample is always a candidate (numpy's argmin; see the notes)
-        if best < 0 and v == lo2:
-            best = k
-            is_min = True
-        elif v > level:
-            continue
-        elif k == 0:
-            if closed:
-                is_min = v < d2buf[m - 1] and v <= d2buf[1]
+        # ----- candidates: discrete local minima within the margin, the K smallest -----
+        nc = 0
+        nn = 0
+        best = -1
+        hi2 = lo2
+        for k in range(m):
+            v = d2buf[k]
+            hi2 = v if v > hi2 else hi2
+            if v > lim:
+                continue
+            if v <= thr2:
+                near[nn] = k
+                nn += 1
+            # the first smallest sample is always a candidate (numpy's argmin; see the notes)
+            if best < 0 and v == lo2:
+                best = k
+                is_min = True
+            elif v > level:
+                continue
+            elif k == 0:
+                if closed:
+                    is_min = v < d2buf[m - 1] and v <= d2buf[1]
+                else:
+                    is_min = v <= d2buf[1]
+            elif k == m - 1:
+                if closed:
+                    is_min = v < d2buf[m - 2] and v <= d2buf[0]
+                else:
+                    is_min = v < d2buf[m - 2]
             else:
-                is_min = v <= d2buf[1]
-        elif k == m - 1:
-            if closed:
-                is_min = v < d2buf[m - 2] and v <= d2buf[0]
-            else:
-                is_min = v < d2buf[m - 2]
-        else:
-            is_min = v < d2buf[k - 1] and v <= d2buf[k + 1]
-        if not is_min:
-            continue
-        # stable insertion by (d2, index)
-        pos = nc
-        while pos > 0 and cd2[pos - 1] > v:
-            pos -= 1
-        if pos >= K:
-            continue
-        top = nc if nc < K else K - 1
-        for q in range(top, pos, -1):
-            cd2[q] = cd2[q - 1]
-            cidx[q] = cidx[q - 1]
-        cd2[pos] = v
-        cidx[pos] = k
-        if nc < K:
-            nc += 1
-    dmax = math.sqrt(hi2)
+                is_min = v < d2buf[k - 1] and v <= d2buf[k + 1]
+            if not is_min:
+                continue
+            # stable insertion by (d2, index)
+            pos = nc
+            while pos > 0 and cd2[pos - 1] > v:
+                pos -= 1
+            if pos >= K:
+                continue
+            top = nc if nc < K else K - 1
+            for q in range(top, pos, -1):
+                cd2[q] = cd2[q - 1]
+                cidx[q] = cidx[q - 1]
+            cd2[pos] = v
+            cidx[pos] = k
+            if nc < K:
+                nc += 1
+        dmax = math.sqrt(hi2)
+    else:
+        # ----- coarse stage through the index (see the notes): the same nc, nn, cidx, near -----
+        caps, ranges, step_s, stack, bound = index
+        xa = work[0]
+        asq = 0.0
+        for j in range(n):  # as coarse_distances
+            v = x[j] - centre[j]
+            xa[j] = v
+            asq += v * v
+        # the round-off slack of the bounds, with r = |a| + max |b| over all samples
+        err = 4.0 * (n + 4) * EPS
+        r_all = math.sqrt(asq) + caps[0, 2 * n + 2]
+        sq_err = err * r_all * r_all
+        slack = 4.0 * err * r_all
+        lo2 = _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound)
+        nc, nn = _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
+                                 d2buf, near, cidx, cd2, stack)
 
     # ----- a continuum of closest points: three samples as close up to round-off -----
     exact_min = np.inf
@@ -509,7 +926,6 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     level_tie = d_best + max(tie_tolerance * scale + 8.0 * EPS * d_best, tie_atol)
     any_tied = False
     brow[3] = True
-    step_s = -1.0  # the largest grid interval, measured only when a tie needs it
     for q in range(1, K):
         tq = False
         if q < nc and cd[q] <= level_tie:
@@ -525,7 +941,11 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
                 tq = ds > 2.0 * step_s
         brow[3 + q] = tq
         any_tied = any_tied or tq
-    continuum = (closed and dmax <= level_tie) or flat
+    if index is None:
+        continuum = (closed and dmax <= level_tie) or flat
+    else:  # the same test: dmax <= level_tie unless some sample is beyond
+        continuum = flat or (closed and not _index_exceeds(xa, asq, slack, sq_err, err, level_tie, bT, bsq, caps,
+                                                           ranges, stack))
     ends = False
     if not closed:
         eps = 4.0 * REFINE_TOL * L
@@ -554,9 +974,17 @@ def scratch(m, K, n):
 
 @njit(**_OPTS)
 def _project_rows(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                  s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol, F, B):
+                  s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol, indexed, caps,
+                  ranges, step_s, F, B):
     """Rows ``lo:hi`` of a batch, with their own scratch."""
     d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, X.shape[1])
+    if indexed:
+        index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
+        for i in range(lo, hi):
+            project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                          s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                          d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i], index)
+        return
     for i in range(lo, hi):
         project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
                       s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
@@ -574,7 +1002,8 @@ def is_periodic(periods):
 
 @njit(parallel=True, **_OPTS)
 def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts, periods,
-                  s0, s1, spacing, scale, centre, bT, bsq, X, t, tie_tolerance, K, tie_atol, F, B, chunks):
+                  s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K,
+                  tie_atol, F, B, chunks):
     """Closest points of ``X (N, n)`` on a curve at time ``t`` (the numpy ``project``).
 
     Parameters
@@ -596,6 +1025,12 @@ def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts,
         ``projection._coarse_geometry``'s spacing and scale (ignored when ``dynamic``).
     centre, bT, bsq : float64 (n,), (n, m), (m,)
         :func:`expanded_terms` of ``pts`` (ignored when ``dynamic``).
+    caps, ranges : float64 (M, 2n + 3), int64 (M, 2)
+        :func:`build_index` of ``bT, bsq``, or empty (``M = 0``): the coarse stage then
+        scans all samples. Used only for static samples (not ``dynamic``) on R^n (no
+        period): a torus or a time-varying curve always scans.
+    step_s : float
+        ``max(diff(grid))`` (used with the index), or ``-1.0``.
     X : float64 (N, n), C-contiguous
     t, tie_tolerance : float
     K : int
@@ -611,18 +1046,20 @@ def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts,
     """
     N = X.shape[0]
     periodic = is_periodic(periods)
+    indexed = caps.shape[0] > 0 and not dynamic and not periodic
     tf = time_factors(kind, params, t)
     pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
                                                      pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
     if chunks <= 1:
         for c in range(1):  # (an int64 c: the same specialization as below)
             _project_rows(c, N, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                          s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance, tie_atol, F, B)
+                          s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance, tie_atol, indexed,
+                          caps, ranges, step_s, F, B)
         return
     for c in prange(chunks):
         _project_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, params, knots, coef, offset,
                       grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K,
-                      tie_tolerance, tie_atol, F, B)
+                      tie_tolerance, tie_atol, indexed, caps, ranges, step_s, F, B)
 
 
 def chunks_for(N: int) -> int:
