@@ -23,6 +23,7 @@ __all__ = [
     "as_bool",
     "as_periods",
     "as_rng",
+    "as_vector3",
 ]
 
 
@@ -156,3 +157,11 @@ def as_rng(seed, name: str = "seed") -> np.random.Generator:
     if int(seed) < 0:
         raise ValueError(f"{name} must be >= 0, got {int(seed)}")
     return np.random.default_rng(int(seed))
+
+
+def as_vector3(value, name: str) -> np.ndarray:
+    """A finite float64 vector of shape ``(3,)``."""
+    a = as_finite_array(value, name)
+    if a.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got shape {a.shape}")
+    return a

@@ -69,7 +69,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_finite_array, as_int, as_nonnegative, as_positive, as_rng
+from .._validate import as_finite_array, as_int, as_nonnegative, as_positive, as_rng, as_vector3
 from ..curves.sampled import SampledCurve
 from ..errors import AssumptionError
 from ..field import VectorField
@@ -281,13 +281,6 @@ def tool_jacobian(q, dh: DHTable = KR5_DH) -> np.ndarray:
 # The task and inverse kinematics
 # ----------------------------------------------------------------------------------------
 
-def _as_vector3(value, name: str) -> np.ndarray:
-    a = as_finite_array(value, name)
-    if a.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got shape {a.shape}")
-    return a
-
-
 @dataclass(frozen=True)
 class CircleTask:
     """A circle in a vertical plane, drawn with the tool axis along its normal (Sec. VI-E).
@@ -331,8 +324,8 @@ class CircleTask:
     roll_turns: float = -0.5
 
     def __post_init__(self):
-        c = _as_vector3(self.centre, "centre")
-        n = _as_vector3(self.normal, "normal")
+        c = as_vector3(self.centre, "centre")
+        n = as_vector3(self.normal, "normal")
         norm = float(np.linalg.norm(n))
         if not norm > 0.0:
             raise ValueError(f"normal must be a nonzero vector, got {n.tolist()}")
@@ -422,7 +415,7 @@ class IKResult:
 
 
 def _unit(value, name: str) -> np.ndarray:
-    a = _as_vector3(value, name)
+    a = as_vector3(value, name)
     nrm = float(np.linalg.norm(a))
     if not nrm > 0.0:
         raise ValueError(f"{name} must be a nonzero vector, got {a.tolist()}")
@@ -527,7 +520,7 @@ def inverse_kinematics(position, axis, q0, *, roll_axis=None, dh: DHTable = KR5_
     ('success', True)
     """
     dh = _as_dh(dh)
-    pd = _as_vector3(position, "position")
+    pd = as_vector3(position, "position")
     zd = _unit(axis, "axis")
     q = _as_joints(q0, dh.n, "q0")
     if q.ndim != 1:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_time, as_rng
+from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_time, as_rng, as_vector3
 from ..errors import AssumptionError
 from ..field import VectorField
 from .result import SimulationResult
@@ -210,13 +210,6 @@ def _as_rotation(value, name: str) -> np.ndarray:
     return R
 
 
-def _as_vector3(value, name: str) -> np.ndarray:
-    a = as_finite_array(value, name)
-    if a.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got shape {a.shape}")
-    return a
-
-
 @dataclass(frozen=True)
 class QuadrotorState:
     """The state of eq. (56): position, velocity (world frame) and attitude.
@@ -236,8 +229,8 @@ class QuadrotorState:
     attitude: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "position", _as_vector3(self.position, "position"))
-        object.__setattr__(self, "velocity", _as_vector3(self.velocity, "velocity"))
+        object.__setattr__(self, "position", as_vector3(self.position, "position"))
+        object.__setattr__(self, "velocity", as_vector3(self.velocity, "velocity"))
         object.__setattr__(self, "attitude", _as_rotation(self.attitude, "attitude"))
 
 
@@ -333,7 +326,7 @@ def quadrotor_step(state, thrust: float, body_rate, dt: float, params: Quadrotor
     """
     s = _as_state(state)
     thrust = as_time(thrust, "thrust")
-    rate = _as_vector3(body_rate, "body_rate")
+    rate = as_vector3(body_rate, "body_rate")
     dt = as_positive(dt, "dt")
     prm = _as_params(params)
     p, v, R = _step(s.position, s.velocity, s.attitude, thrust, rate, dt, prm.m, prm.g, prm.drag)
@@ -439,7 +432,7 @@ def reference_attitude(a_r, yaw: float) -> np.ndarray:
     >>> bool(np.allclose(R, [[np.cos(.5), -np.sin(.5), 0], [np.sin(.5), np.cos(.5), 0], [0, 0, 1]]))
     True
     """
-    a = _as_vector3(a_r, "a_r")
+    a = as_vector3(a_r, "a_r")
     if not np.linalg.norm(a) > 0.0:
         raise ValueError("a_r must be nonzero: a zero thrust direction defines no attitude")
     return _reference_attitude(a, as_time(yaw, "yaw"))
@@ -604,7 +597,7 @@ class QuadrotorController:
         s = _as_state(state)
         prm = _as_params(params)
         t = as_time(t)
-        P = None if prev is None else _as_vector3(prev, "prev")
+        P = None if prev is None else as_vector3(prev, "prev")
         return self._command(fld, prm, s.position, s.velocity, s.attitude, t, P)
 
     # ----- kernel -----
@@ -831,13 +824,13 @@ def simulate_quadrotor(field: VectorField, p0, duration: float, *, params: Quadr
     ('success', (121, 3), (121, 3, 3))
     """
     fld = _as_field(field)
-    p = _as_vector3(p0, "p0")
+    p = as_vector3(p0, "p0")
     duration = as_positive(duration, "duration")
     prm = _as_params(params)
     if not isinstance(controller, QuadrotorController):
         raise TypeError(f"controller must be a QuadrotorController, got {type(controller).__name__}")
     dt = as_positive(dt, "dt")
-    v = np.zeros(3) if v0 is None else _as_vector3(v0, "v0")
+    v = np.zeros(3) if v0 is None else as_vector3(v0, "v0")
     R = np.eye(3) if R0 is None else _as_rotation(R0, "R0")
     if R0 is not None:  # start exactly on SO(3)
         U, _, Vt = np.linalg.svd(R)
