@@ -45,7 +45,7 @@ PROJ_KEYS = ("s", "point", "distance_vector", "distance", "ambiguous", "at_endpo
 FIELD_KEYS = ("psi", "convergence", "traversal", "feedforward", "eta", "distance", "tangent", "at_end", "saturated")
 
 # ----------------------------------------------------------------------------------------
-# Curves (built once per session)
+# Curves (built once per test run)
 # ----------------------------------------------------------------------------------------
 
 _U200 = np.linspace(0.0, TWO_PI, 200, endpoint=False)
