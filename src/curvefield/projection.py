@@ -130,7 +130,8 @@ def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-
 def _coarse_geometry(curve: Curve, t: float):
     """Coarse samples, their spacing, and the scale used by tolerances.
 
-    Memoized on static curves (a pure cache: the value never changes).
+    Memoized on static curves (a pure cache: the value never changes), and for the
+    last time asked on moving ones.
     """
     if curve.is_static:
         memo = curve.__dict__.get("_coarse_geometry_memo")
@@ -138,7 +139,14 @@ def _coarse_geometry(curve: Curve, t: float):
             memo = _measure_coarse(curve, t)
             curve.__dict__["_coarse_geometry_memo"] = memo
         return memo
-    return _measure_coarse(curve, t)
+    # A moving curve: one query asks for the same time several times (projection,
+    # tangent check, ties); keep the last time's value (a pure cache, no reference cycle).
+    last = curve.__dict__.get("_coarse_geometry_last")
+    if last is not None and last[0] == t:
+        return last[1]
+    memo = _measure_coarse(curve, t)
+    curve.__dict__["_coarse_geometry_last"] = (t, memo)
+    return memo
 
 
 def _measure_coarse(curve: Curve, t: float):
