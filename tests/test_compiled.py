@@ -377,6 +377,37 @@ def test_single_point_field_equals_batch_row():
             np.testing.assert_array_equal(one[key][0], batch[key][i], err_msg=key)
 
 
+@pytest.mark.parametrize("name", ["letter-U", "saddle", "segment-3d", "sampled-torus-loop"])
+def test_calling_the_field_equals_its_sample(name):
+    """``field(x, t)`` takes the lean compiled path (``_compiled.psi``): the same bits as
+    ``_compiled.evaluate``'s ``psi``, one point or a batch, and numpy's values."""
+    curve, times = CASES[name]
+    field = VectorField(curve, 4.0, ArctanGain(2.0))
+    t = times[-1]
+    X = _points(name, curve, t, seed=3)
+    assert _compiled.psi(field, X, t) is not None
+    full = _compiled.evaluate(field, X, t)["psi"]
+    np.testing.assert_array_equal(field(X, t), full)
+    for i in range(0, X.shape[0], 17):
+        np.testing.assert_array_equal(field(X[i], t), full[i])
+    ref = _numpy_sample(field, X, t)
+    clear = ~ref["ambiguous"]
+    assert np.all(_close(field(X, t)[clear], ref["psi"][clear], 1e-9))
+
+
+def test_calling_the_field_on_a_fast_curve_raises_like_numpy():
+    """The lean path hands a failing status back to the full path, which raises."""
+    curve = deforming_saddle(omega1=0.5)
+    X = _points("saddle", curve, 3.0, seed=11)
+    raising = VectorField(curve, 0.5, ArctanGain(1.0))
+    assert _compiled.psi(raising, X, 3.0) is None
+    with pytest.raises(AssumptionError) as np_err:
+        _numpy_sample(raising, X, 3.0)
+    with pytest.raises(AssumptionError) as call_err:
+        raising(X, 3.0)
+    assert str(call_err.value) == str(np_err.value)
+
+
 @pytest.mark.parametrize("name", ["ellipse-2d", "circle", "sampled-circle"])
 def test_previous_command_breaks_ties_like_numpy(name):
     """Sec. III item 3 on the compiled projection: the same choice as the numpy path."""

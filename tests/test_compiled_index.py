@@ -200,6 +200,23 @@ def test_indexed_batch_equals_single_points():
             np.testing.assert_array_equal(one[key][0], batch[key][i], err_msg=key)
 
 
+@pytest.mark.parametrize("name", ["letter-G", "open-spline", "wiggly"])
+def test_indexed_field_equals_scan(name):
+    """The fused field kernel goes through the index too, with the scan's bits: the
+    closest point, the field's parts, the flags (batch and single points)."""
+    curve = _curve(name, 20000)
+    k, brute = _kernels(curve)
+    X = _points(name, curve, seed=5)
+    assert X.shape[0] >= c_projection.PARALLEL_MIN_POINTS
+    for rows in (X, X[3:4]):
+        got, status = k.evaluate(rows, 0.0, 1.5, 0, 2.0, with_candidates=True)
+        ref, ref_status = brute.evaluate(rows, 0.0, 1.5, 0, 2.0, with_candidates=True)
+        assert status == ref_status
+        assert set(got) == set(ref) and "psi" in got
+        for key in got:
+            np.testing.assert_array_equal(got[key], ref[key], err_msg=key)
+
+
 def test_index_is_used_only_where_it_applies():
     small = _circle(1000)
     assert not _compiled.kernel_for(small, 0.0).indexed  # below INDEX_MIN_SAMPLES: unchanged

@@ -58,9 +58,12 @@ def as_points(value, n: int, name: str = "x") -> np.ndarray:
     """Points of dimension ``n`` on the last axis: shape ``(..., n)``, finite float64,
     with coordinates of magnitude at most ``MAX_COORDINATE``."""
     if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim >= 1 and value.shape[-1] == n:
-        # The common case in a control loop, checked with one reduction: max|x| is NaN
-        # or inf exactly when x is not finite.
-        if value.size == 0 or np.max(np.abs(value)) <= MAX_COORDINATE:
+        # The common cases, checked fast: one point of a control loop in Python floats, a
+        # batch with one reduction (max|x| is NaN or inf exactly when x is not finite).
+        if value.size <= 8:
+            if all(abs(v) <= MAX_COORDINATE for v in value.ravel().tolist()):
+                return value
+        elif np.abs(value).max() <= MAX_COORDINATE:
             return value
     a = as_finite_array(value, name, ndim_min=1)
     if a.shape[-1] != n:

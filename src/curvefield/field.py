@@ -161,7 +161,10 @@ class VectorField:
     def __call__(self, x, t: float = 0.0) -> np.ndarray:
         """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
         X, t, shape = self._inputs(x, t)
-        return np.array(self._sample(X, t, None)["psi"]).reshape(shape + (self.curve.dim,))
+        psi = _compiled.psi(self, X, t)  # the lean compiled path (None: unsupported, or it must raise)
+        if psi is None:
+            psi = self._sample(X, t, None)["psi"]
+        return np.array(psi).reshape(shape + (self.curve.dim,))
 
     def evaluate(self, x, t: float = 0.0, prev=None) -> FieldSample:
         """The field and all its parts at ``x (..., n)``.

@@ -43,7 +43,7 @@ from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
 
-__all__ = ["available", "kernel_for", "Kernel", "evaluate", "gain_code", "GAIN_CODES"]
+__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "gain_code", "GAIN_CODES"]
 
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
 
@@ -103,7 +103,7 @@ class Kernel:
     __slots__ = ("kind", "closed", "dynamic", "static", "params", "knots", "coef", "offset", "grid", "pts",
                  "periods", "s0", "s1", "spacing", "scale", "centre", "bT", "bsq", "dim", "m", "t",
                  "supports_field", "indexed", "caps", "ranges", "_layouts", "_head", "_tail",
-                 "_index_args", "_project_batch", "_evaluate_batch", "_chunks_for")
+                 "_index_args", "_field_args", "_project_batch", "_evaluate_batch", "_chunks_for")
 
     def __init__(self, *, kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
                  s_range, spacing, scale, t, supports_field, index=None):
@@ -152,6 +152,7 @@ class Kernel:
         self._tail = (self.params, self.knots, self.coef, self.offset, self.grid, self.pts, self.periods,
                       self.s0, self.s1, self.spacing, self.scale, self.centre, self.bT, self.bsq)
         self._index_args = (self.caps, self.ranges, step_s)
+        self._field_args = (*self._head, self.static, *self._tail, *self._index_args)
         self._project_batch = project_batch
         self._evaluate_batch = evaluate_batch
         self._chunks_for = chunks_for
@@ -222,11 +223,20 @@ class Kernel:
         if not self.supports_field:
             raise ValueError("this kernel cannot compute the field (time-varying SampledCurve): use numpy")
         X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
-        status = self._evaluate_batch(*self._head, self.static, *self._tail, X, float(t), float(tie_tolerance),
-                                      Kc, float(tie_atol), float(v_r), int(gain), float(kf), bool(normalized),
-                                      bool(reverse), bool(saturate), F, B, chunks)
+        status = self._evaluate_batch(*self._head, self.static, *self._tail, *self._index_args, X, float(t),
+                                      float(tie_tolerance), Kc, float(tie_atol), float(v_r), int(gain), float(kf),
+                                      bool(normalized), bool(reverse), bool(saturate), F, B, chunks)
         keys = lay.field_keys_all if with_candidates else lay.field_keys
         return {k: (B if isb else F)[:, ix] for k, isb, ix in keys}, status
+
+    def psi(self, X, t, v_r: float, gain: int, kf: float, normalized: bool, reverse: bool, saturate: bool,
+            tie_tolerance: float, K: int):
+        """Only ``Psi`` at ``X (N, n)``: :meth:`evaluate` without building its dict (the
+        control loop's one point per call). Returns ``(psi (N, n) view, status)``."""
+        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
+        status = self._evaluate_batch(*self._field_args, X, t, tie_tolerance, Kc, 0.0, v_r, gain, kf, normalized,
+                                      reverse, saturate, F, B, chunks)
+        return F[:, lay.psi], status
 
 
 _PARALLEL_MIN = 64  # = projection.PARALLEL_MIN_POINTS (checked by the tests); avoids a call below it
@@ -236,7 +246,7 @@ class _Layout:
     """Columns of the output rows (``projection.layout``) as (key, is_bool, index) triples."""
 
     __slots__ = ("WF_project", "WF_field", "WB_project", "WB_field", "project_keys", "field_keys",
-                 "field_keys_all")
+                 "field_keys_all", "psi")
 
     def __init__(self, n, K):
         from .projection import layout
@@ -258,6 +268,7 @@ class _Layout:
         self.project_keys = tuple(proj + cand)
         self.field_keys = tuple(fld)
         self.field_keys_all = tuple(fld + cand)
+        self.psi = f["psi"]
 
 
 # --------------------------------------------------------------------------------------
@@ -347,6 +358,21 @@ GAIN_CODES = {ArctanGain: 0, RationalGain: 1}  # = field.GAIN_ARCTAN, field.GAIN
 def gain_code(gain) -> int | None:
     """The compiled code of a gain (exactly ArctanGain or RationalGain), or None."""
     return GAIN_CODES.get(type(gain))
+
+
+def psi(field, X, t: float):
+    """``field(X, t)``'s values ``(N, n)`` compiled, or None: when :func:`evaluate` would
+    return None, and where the numpy path must raise (it is then re-run to do so)."""
+    k = kernel_for(field.curve, t)
+    if k is None or not k.supports_field:
+        return None
+    gain = field.gain
+    code = GAIN_CODES.get(type(gain))
+    if code is None or (not k.static and field.feedforward != "auto"):
+        return None
+    out, status = k.psi(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
+                        field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates)
+    return None if status else out
 
 
 def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: float = 0.0):

@@ -20,7 +20,7 @@ import numpy as np
 
 from ._jit import njit, prange
 from .curves import evaluate, time_factors, velocity
-from .projection import REFINE_TOL, is_periodic, prepare, project_point, scratch
+from .projection import _STACK, REFINE_TOL, is_periodic, prepare, project_point, scratch
 
 __all__ = ["GAIN_ARCTAN", "GAIN_RATIONAL", "STATUS_FAST", "STATUS_DEGENERATE", "components_point",
            "evaluate_batch"]
@@ -152,32 +152,49 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
 
 
 @njit(**_OPTS)
+def _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
+               normalized, reverse, saturate, work, F, B):
+    """The field's parts of row ``i``, whose closest point is already in ``F[i], B[i]``."""
+    n = X.shape[1]
+    frow = F[i]
+    brow = B[i]
+    dist, terminal, saturated, fast, degenerate = components_point(
+        X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
+        static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, 2 + 2 * n + 2 * K)
+    frow[1] = dist
+    brow[3 + K] = terminal
+    brow[4 + K] = saturated
+    brow[5 + K] = fast
+    brow[6 + K] = degenerate
+
+
+@njit(**_OPTS)
 def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
                    periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                   v_r, gain, kf, normalized, reverse, saturate, F, B):
-    """Rows ``lo:hi`` of a batch, with their own scratch."""
-    n = X.shape[1]
-    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, n)
-    o = 2 + 2 * n + 2 * K
+                   indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate, F, B):
+    """Rows ``lo:hi`` of a batch, with their own scratch; the coarse stage through the
+    index when ``indexed`` (as ``projection._project_rows``)."""
+    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, X.shape[1])
+    if indexed:
+        index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
+        for i in range(lo, hi):
+            project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                          s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                          d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i], index)
+            _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain,
+                       kf, normalized, reverse, saturate, work, F, B)
+        return
     for i in range(lo, hi):
-        frow = F[i]
-        brow = B[i]
         project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
                       s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                      d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow)
-        dist, terminal, saturated, fast, degenerate = components_point(
-            X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
-            static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, o)
-        frow[1] = dist
-        brow[3 + K] = terminal
-        brow[4 + K] = saturated
-        brow[5 + K] = fast
-        brow[6 + K] = degenerate
+                      d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i])
+        _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
+                   normalized, reverse, saturate, work, F, B)
 
 
 @njit(parallel=True, **_OPTS)
 def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
-                   s0, s1, spacing, scale, centre, bT, bsq, X, t, tie_tolerance, K, tie_atol,
+                   s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K, tie_atol,
                    v_r, gain, kf, normalized, reverse, saturate, F, B, chunks):
     """Closest points and the field's parts at ``X (N, n)``, in one call.
 
@@ -198,6 +215,7 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
     """
     N = X.shape[0]
     periodic = is_periodic(periods)
+    indexed = caps.shape[0] > 0 and not dynamic and not periodic
     tf = time_factors(kind, params, t)
     pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
                                                      pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
@@ -205,13 +223,14 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
         for c in range(1):  # (an int64 c: the same specialization as below)
             _evaluate_rows(c, N, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
                            periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance,
-                           tie_atol, v_r, gain, kf, normalized, reverse, saturate, F, B)
+                           tie_atol, indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate,
+                           F, B)
     else:
         for c in prange(chunks):
             _evaluate_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, static, params, knots,
                            coef, offset, grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT,
-                           bsq, dynamic, K, tie_tolerance, tie_atol, v_r, gain, kf, normalized, reverse, saturate,
-                           F, B)
+                           bsq, dynamic, K, tie_tolerance, tie_atol, indexed, caps, ranges, step_s, v_r, gain,
+                           kf, normalized, reverse, saturate, F, B)
     status = 0
     for i in range(N):
         if B[i, 5 + K]:

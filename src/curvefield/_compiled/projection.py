@@ -729,8 +729,9 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     largest grid interval ``max(diff(grid))``, and int64 / float64 scratch of ``_STACK``
     entries; the coarse stage then goes through the index, with the same values,
     candidates and flags as the scan, bit for bit (see the notes). numba prunes the
-    branches on ``index is None`` at compile time: the scanning specialization (the one
-    ``field.evaluate_batch`` calls) is the plain scan.
+    branches on ``index is None`` at compile time: the scanning specialization is the
+    plain scan (``project_batch`` and ``field.evaluate_batch`` call either, by the kernel's
+    ``indexed``).
 
     Notes
     -----
