@@ -299,6 +299,57 @@ def test_import_curvefield_does_not_import_numba():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def _user_curves():
+    """Curves only Python can evaluate: their coarse stage is compiled, the rest numpy."""
+    def bumpy(s, t):
+        return np.stack([np.cos(s) + 0.3 * np.cos(3 * s), np.sin(s), 0.2 * np.sin(2 * s) + 0.1 * t], -1)
+
+    def parabola(s, t):
+        return np.stack([s, s ** 2], -1)
+
+    def circle_(s, t):
+        return np.stack([2.0 * np.cos(s), 2.0 * np.sin(s)], -1)
+
+    def winding(s, t):  # a loop on the torus T^2 (both angles wind once)
+        return np.stack([s, s + 0.5 * np.sin(s)], -1)
+
+    return {"bumpy-3d": (ParametricCurve(bumpy, (0.0, TWO_PI)), np.zeros((1, 3))),
+            "parabola-open": (ParametricCurve(parabola, (-1.0, 1.0), closed=False), np.array([[0.0, 2.0]])),
+            "circle": (ParametricCurve(circle_, (0.0, TWO_PI)), np.zeros((2, 2))),  # its centre: a continuum
+            "torus": (ParametricCurve(winding, (0.0, TWO_PI), periods=(TWO_PI, TWO_PI)), np.array([[1.0, 4.0]]))}
+
+
+@pytest.mark.parametrize("name", ["bumpy-3d", "parabola-open", "circle", "torus"])
+def test_compiled_coarse_stage_of_python_curves_matches_numpy(name):
+    """``_compiled.coarse_candidates`` is numpy's ``_candidates``: the same candidates and
+    flags, the extreme sampled distances up to round-off; the projections agree."""
+    curve, special = _user_curves()[name]
+    assert _compiled.kernel_for(curve, 0.5) is None
+    t = 0.5
+    grid, pts, spacing, scale = _coarse_geometry(curve, t)
+    rng = np.random.default_rng(4)
+    X = np.concatenate([rng.uniform(pts.min(0) - 1.0, pts.max(0) + 1.0, (400, curve.dim)), special, pts[:3]])
+    args = (curve, X, pts, 1.25 * spacing, 8, np_projection.FLAT_TOL * scale)
+    ref = np_projection._candidates(*args)
+    got = _compiled.coarse_candidates(*args)
+    generic = np.ones(X.shape[0], dtype=bool)
+    generic[400:400 + special.shape[0]] = False  # exact ties: their order follows round-off
+    for a, b, key in zip(got, ref, ("idx", "valid", "dmin", "dmax", "flat")):
+        assert a.shape == b.shape and a.dtype == b.dtype, key
+        if key in ("dmin", "dmax"):
+            assert np.all(np.abs(a - b) <= 1e-12 * (scale + b)), key
+        elif key in ("idx", "valid"):
+            np.testing.assert_array_equal(a[generic], b[generic], err_msg=key)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=key)
+    for i in np.flatnonzero(~generic):  # the same candidates, in some order
+        assert sorted(got[0][i][got[1][i]]) == sorted(ref[0][i][ref[1][i]])
+    if name == "circle":
+        assert got[4][-5:-3].all()  # the centre is flat
+    mixed = np_projection.project(curve, X, t)  # dispatches to the compiled coarse stage
+    assert_projection_equal(curve, t, X, mixed, project(curve, X, t))
+
+
 # ----------------------------------------------------------------------------------------
 # The field
 # ----------------------------------------------------------------------------------------

@@ -340,18 +340,25 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     kernel = _compiled.kernel_for(curve, t)
     if kernel is not None:
         return kernel.project(X, t, tie_tolerance, K, tie_atol)
-    return project_numpy(curve, X, t, tie_tolerance, K, tie_atol)
+    return project_numpy(curve, X, t, tie_tolerance, K, tie_atol, compiled_coarse=True)
 
 
 def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, K: int = 8,
-                  tie_atol: float = 0.0) -> dict:
-    """The pure-numpy kernel of :func:`project` (the reference of the compiled one)."""
+                  tie_atol: float = 0.0, compiled_coarse: bool = False) -> dict:
+    """The pure-numpy kernel of :func:`project` (the reference of the compiled one).
+
+    ``compiled_coarse``: the coarse stage by ``_compiled.coarse_candidates`` when numba
+    is there (curves only Python can evaluate: the refinement stays here).
+    """
     N = X.shape[0]
     grid, pts, spacing, scale = _coarse_geometry(curve, t)
     m = grid.shape[0]
     # Arcs between samples are a little longer than chords; ties up to tie_atol must be seen.
     margin = 1.25 * spacing + tie_atol
-    idx, valid, dmin, dmax, flat = _candidates(curve, X, pts, margin, K, FLAT_TOL * scale)
+    coarse = _compiled.coarse_candidates(curve, X, pts, margin, K, FLAT_TOL * scale) if compiled_coarse else None
+    if coarse is None:
+        coarse = _candidates(curve, X, pts, margin, K, FLAT_TOL * scale)
+    idx, valid, dmin, dmax, flat = coarse
     K = idx.shape[1]
 
     rows, slots = np.nonzero(valid)

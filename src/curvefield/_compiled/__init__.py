@@ -43,7 +43,7 @@ from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
 
-__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "gain_code", "GAIN_CODES"]
+__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "coarse_candidates", "gain_code", "GAIN_CODES"]
 
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
 
@@ -353,6 +353,29 @@ def kernel_for(curve, t: float = 0.0) -> Kernel | None:
 
 
 GAIN_CODES = {ArctanGain: 0, RationalGain: 1}  # = field.GAIN_ARCTAN, field.GAIN_RATIONAL (tested)
+
+
+def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
+    """``projection._candidates(curve, X, pts, margin, K, flat_tol)`` compiled, or None
+    without numba: the coarse stage of a curve that only Python can evaluate (a user's
+    :class:`~curvefield.curves.ParametricCurve`), whose refinement stays on numpy."""
+    if not available():
+        return None
+    from .projection import chunks_for, coarse_batch, expanded_terms
+
+    periods = _periods_array(curve)
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    centre, bT, bsq = expanded_terms(pts, bool(np.any(periods > 0.0)))
+    N = X.shape[0]
+    K = min(int(K), pts.shape[0])
+    idx = np.zeros((N, K), dtype=np.int64)
+    valid = np.zeros((N, K), dtype=bool)
+    dmin, dmax = np.empty(N), np.empty(N)
+    flat = np.empty(N, dtype=bool)
+    coarse_batch(X, pts, periods, centre, bT, bsq, bool(curve.closed), float(margin), float(flat_tol), idx, valid,
+                 dmin, dmax, flat, chunks_for(N) if N >= _PARALLEL_MIN else 0)
+    return idx, valid, dmin, dmax, flat
 
 
 def gain_code(gain) -> int | None:

@@ -712,6 +712,92 @@ def _index_exceeds(xa, asq, slack, sq_err, err, level, bT, bsq, caps, ranges, st
 # --------------------------------------------------------------------------------------
 
 @njit(**_OPTS)
+def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin, flat_tol, K, xa, d2buf, near,
+                 cidx, cd2):
+    """The coarse stage by a full scan (numpy's ``_candidates`` for one point).
+
+    Fills ``cidx, cd2 [:nc]`` (the candidates: discrete local minima within ``margin``
+    of the smallest sampled distance, the ``K`` smallest by (distance, index), the first
+    smallest sample always among them) and ``near [:nn]`` (the samples within the flat
+    test's band); returns ``(lo2, nc, nn, dmax)``: the smallest squared sampled distance,
+    the counts, and the largest sampled distance.
+    """
+    m = d2buf.shape[0]
+    lo2 = coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2buf)
+    lo_d = math.sqrt(lo2)
+    level = (lo_d + margin) ** 2
+    thr = lo_d + 1e3 * flat_tol
+    thr2 = thr * thr
+    # Only samples up to lim matter: candidates (<= level), near ones (<= thr2), the best.
+    lim = max(level, thr2, lo2)
+
+    nc = 0
+    nn = 0
+    best = -1
+    hi2 = lo2
+    for k in range(m):  # the candidates: discrete local minima within the margin, the K smallest
+        v = d2buf[k]
+        hi2 = v if v > hi2 else hi2
+        if v > lim:
+            continue
+        if v <= thr2:
+            near[nn] = k
+            nn += 1
+        # the first smallest sample is always a candidate (numpy's argmin; see the notes)
+        if best < 0 and v == lo2:
+            best = k
+            is_min = True
+        elif v > level:
+            continue
+        elif k == 0:
+            if closed:
+                is_min = v < d2buf[m - 1] and v <= d2buf[1]
+            else:
+                is_min = v <= d2buf[1]
+        elif k == m - 1:
+            if closed:
+                is_min = v < d2buf[m - 2] and v <= d2buf[0]
+            else:
+                is_min = v < d2buf[m - 2]
+        else:
+            is_min = v < d2buf[k - 1] and v <= d2buf[k + 1]
+        if not is_min:
+            continue
+        # stable insertion by (d2, index)
+        pos = nc
+        while pos > 0 and cd2[pos - 1] > v:
+            pos -= 1
+        if pos >= K:
+            continue
+        top = nc if nc < K else K - 1
+        for q in range(top, pos, -1):
+            cd2[q] = cd2[q - 1]
+            cidx[q] = cidx[q - 1]
+        cd2[pos] = v
+        cidx[pos] = k
+        if nc < K:
+            nc += 1
+    return lo2, nc, nn, math.sqrt(hi2)
+
+
+@njit(**_OPTS)
+def _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol):
+    """numpy's ``_flat_minimum`` for one point: three or more of the samples ``near[:nn]``
+    within ``flat_tol`` of the nearest, by exact distances."""
+    exact_min = np.inf
+    for q in range(nn):
+        dq = math.sqrt(difference_norm2(x, pts[near[q]], periods, periodic))
+        if dq < exact_min:
+            exact_min = dq
+    count = 0
+    for q in range(nn):
+        dq = math.sqrt(difference_norm2(x, pts[near[q]], periods, periodic))
+        if dq <= exact_min + flat_tol:
+            count += 1
+    return count >= 3
+
+
+@njit(**_OPTS)
 def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, periods, periodic,
                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
                   d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow, index=None):
@@ -773,63 +859,8 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
 
     if index is None:
         step_s = -1.0  # the largest grid interval, measured only when a tie needs it
-        # ----- coarse stage: distances to all samples -----
-        lo2 = coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, work[0], d2buf)
-        lo_d = math.sqrt(lo2)
-        level = (lo_d + margin) ** 2
-        thr = lo_d + 1e3 * flat_tol
-        thr2 = thr * thr
-        # Only samples up to lim matter: candidates (<= level), near ones (<= thr2), the best.
-        lim = max(level, thr2, lo2)
-
-        # ----- candidates: discrete local minima within the margin, the K smallest -----
-        nc = 0
-        nn = 0
-        best = -1
-        hi2 = lo2
-        for k in range(m):
-            v = d2buf[k]
-            hi2 = v if v > hi2 else hi2
-            if v > lim:
-                continue
-            if v <= thr2:
-                near[nn] = k
-                nn += 1
-            # the first smallest sample is always a candidate (numpy's argmin; see the notes)
-            if best < 0 and v == lo2:
-                best = k
-                is_min = True
-            elif v > level:
-                continue
-            elif k == 0:
-                if closed:
-                    is_min = v < d2buf[m - 1] and v <= d2buf[1]
-                else:
-                    is_min = v <= d2buf[1]
-            elif k == m - 1:
-                if closed:
-                    is_min = v < d2buf[m - 2] and v <= d2buf[0]
-                else:
-                    is_min = v < d2buf[m - 2]
-            else:
-                is_min = v < d2buf[k - 1] and v <= d2buf[k + 1]
-            if not is_min:
-                continue
-            # stable insertion by (d2, index)
-            pos = nc
-            while pos > 0 and cd2[pos - 1] > v:
-                pos -= 1
-            if pos >= K:
-                continue
-            top = nc if nc < K else K - 1
-            for q in range(top, pos, -1):
-                cd2[q] = cd2[q - 1]
-                cidx[q] = cidx[q - 1]
-            cd2[pos] = v
-            cidx[pos] = k
-            if nc < K:
-                nc += 1
-        dmax = math.sqrt(hi2)
+        lo2, nc, nn, dmax = _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin,
+                                         flat_tol, K, work[0], d2buf, near, cidx, cd2)
     else:
         # ----- coarse stage through the index (see the notes): the same nc, nn, cidx, near -----
         caps, ranges, step_s, stack, bound = index
@@ -849,17 +880,7 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
                                  d2buf, near, cidx, cd2, stack)
 
     # ----- a continuum of closest points: three samples as close up to round-off -----
-    exact_min = np.inf
-    for q in range(nn):
-        dq = math.sqrt(difference_norm2(x, pts[near[q]], periods, periodic))
-        if dq < exact_min:
-            exact_min = dq
-    count = 0
-    for q in range(nn):
-        dq = math.sqrt(difference_norm2(x, pts[near[q]], periods, periodic))
-        if dq <= exact_min + flat_tol:
-            count += 1
-    flat = count >= 3
+    flat = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
 
     # ----- refinement of each candidate on its bracket -----
     tol = REFINE_TOL * L
@@ -1061,6 +1082,50 @@ def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts,
         _project_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, params, knots, coef, offset,
                       grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K,
                       tie_tolerance, tie_atol, indexed, caps, ranges, step_s, F, B)
+
+
+@njit(**_OPTS)
+def _coarse_rows(lo, hi, X, pts, periods, periodic, centre, bT, bsq, closed, margin, flat_tol, idx, valid, dmin,
+                 dmax, flat):
+    """Rows ``lo:hi`` of :func:`coarse_batch`, with their own scratch."""
+    m = pts.shape[0]
+    K = idx.shape[1]
+    d2buf = np.empty(m)
+    near = np.empty(m, dtype=np.int64)
+    cidx = np.empty(K, dtype=np.int64)
+    cd2 = np.empty(K)
+    xa = np.empty(X.shape[1])
+    for i in range(lo, hi):
+        x = X[i]
+        lo2, nc, nn, dm = _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, False, closed, margin, flat_tol,
+                                       K, xa, d2buf, near, cidx, cd2)
+        for q in range(nc):
+            idx[i, q] = cidx[q]
+            valid[i, q] = True
+        dmin[i] = math.sqrt(lo2)
+        dmax[i] = dm
+        flat[i] = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
+
+
+@njit(parallel=True, **_OPTS)
+def coarse_batch(X, pts, periods, centre, bT, bsq, closed, margin, flat_tol, idx, valid, dmin, dmax, flat, chunks):
+    """The coarse stage of any curve from its samples ``pts (m, n)``: numpy's
+    ``projection._candidates`` compiled, for curves whose refinement stays in Python.
+
+    ``centre, bT, bsq``: :func:`expanded_terms` of ``pts``. Outputs (``idx, valid``
+    zero-filled ``(N, K)``; ``dmin, dmax, flat (N,)``) as ``_candidates`` returns them;
+    ``chunks`` as in :func:`project_batch`.
+    """
+    N = X.shape[0]
+    periodic = is_periodic(periods)
+    if chunks <= 1:
+        for c in range(1):  # (an int64 c: the same specialization as below)
+            _coarse_rows(c, N, X, pts, periods, periodic, centre, bT, bsq, closed, margin, flat_tol, idx, valid,
+                         dmin, dmax, flat)
+        return
+    for c in prange(chunks):
+        _coarse_rows(c * N // chunks, (c + 1) * N // chunks, X, pts, periods, periodic, centre, bT, bsq, closed,
+                     margin, flat_tol, idx, valid, dmin, dmax, flat)
 
 
 def chunks_for(N: int) -> int:
