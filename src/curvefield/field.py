@@ -311,7 +311,7 @@ class VectorField:
         return sign * dr / speed[:, None], speed
 
     def _components(self, X, t, s, Dvec, at_endpoint):
-        _, dr = self.curve._r_ds(s, t)
+        dr = self.curve._dr_ds(s, t)
         T, _ = self._tangent(s, t, dr)
         dist = np.linalg.norm(Dvec, axis=-1)
         on = dist > 0.0

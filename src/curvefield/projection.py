@@ -386,9 +386,12 @@ def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 
     cand_d = np.full((N, K), np.inf)
     cand_s[rows, slots] = s_ref
     cand_d[rows, slots] = d_ref
+    where = np.zeros((N, K), dtype=np.int64)  # the refined row of each (point, slot)
+    where[rows, slots] = np.arange(rows.shape[0])
     order = np.argsort(cand_d, axis=1, kind="stable")
     cand_s = np.take_along_axis(cand_s, order, axis=1)
     cand_d = np.take_along_axis(cand_d, order, axis=1)
+    best_row = np.take_along_axis(where, order[:, :1], axis=1)[:, 0]  # slot 0 is always valid
     present = np.isfinite(cand_d)
     s_best = cand_s[:, 0]
     d_best = cand_d[:, 0]
@@ -396,8 +399,8 @@ def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 
     cand_s = np.where(present, cand_s, s_best[:, None])
     cand_d = np.where(present, cand_d, d_best[:, None])
 
-    D_best = curve.difference(X, curve._r(s_best, t))
-    d_best = np.linalg.norm(D_best, axis=-1)
+    D_best = D_ref[best_row]  # = curve.difference(X, curve._r(s_best, t)): the same s
+    d_best = d_ref[best_row]
     level = _tie_level(d_best, scale, tie_tolerance, tie_atol)
     tied = _ties(curve, t, cand_s, cand_d, present, level, spacing, float(np.max(np.diff(grid))))
     # A continuum of closest points: every sample of a closed curve within the tie level

@@ -104,6 +104,10 @@ class Curve(ABC):
     def _r_ds(self, s: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Points and ``dr/ds``, each ``(m, n)``."""
 
+    def _dr_ds(self, s: np.ndarray, t: float) -> np.ndarray:
+        """``dr/ds (m, n)`` alone (subclasses skip the points when they can)."""
+        return self._r_ds(s, t)[1]
+
     @abstractmethod
     def _r_ds_dss(self, s: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Points, ``dr/ds`` and ``d2r/ds2``, each ``(m, n)``."""
@@ -158,7 +162,7 @@ class Curve(ABC):
         """``dr/ds`` (eq. 5, not normalized): ``s.shape + (n,)``."""
         flat, shape = self._as_s(s)
         t = as_time(t)
-        return self._r_ds(flat, t)[1].reshape(shape + (self.dim,))
+        return self._dr_ds(flat, t).reshape(shape + (self.dim,))
 
     def second_derivative(self, s, t: float = 0.0) -> np.ndarray:
         """``d2r/ds2``: ``s.shape + (n,)``."""

@@ -26,7 +26,7 @@ def _checked(out, s: np.ndarray, t: float, name: str, dim: int) -> np.ndarray:
         raise CurveEvaluationError(
             f"{name}(s, t) must return shape {expected} for s of shape {s.shape}, got {out.shape}"
         )
-    if not np.all(np.isfinite(out)):
+    if not np.isfinite(out).all():
         k = int(np.flatnonzero(~np.all(np.isfinite(out), axis=-1))[0])
         raise CurveEvaluationError(
             f"{name}(s, t) returned a non-finite value at s = {s[k]!r}, t = {t!r}"
@@ -176,15 +176,23 @@ class ParametricCurve(Curve):
         m = s.shape[0]
         return p, (both[:m] - both[m:]) / (2.0 * h)
 
+    def _dr_ds(self, s, t):
+        if self._f_s is not None:
+            return self._check(self._f_s(s, t), s, t, "dr_ds")
+        return self._r_ds(s, t)[1]
+
     def _r_ds_dss(self, s, t):
+        h = FD_STEP_SECOND * self.length_s
+        if self._f_ss is None and self._f_s is not None:
+            # r' at s and at s +- h in one call of the user's function (each call has a cost)
+            p = self._f_eval(s, t)
+            three = np.concatenate([s, s + h, s - h])
+            d3 = self._check(self._f_s(three, t), three, t, "dr_ds")
+            m = s.shape[0]
+            return p, d3[:m], (d3[m:2 * m] - d3[2 * m:]) / (2.0 * h)
         p, d = self._r_ds(s, t)
         if self._f_ss is not None:
             return p, d, self._check(self._f_ss(s, t), s, t, "d2r_ds2")
-        h = FD_STEP_SECOND * self.length_s
-        if self._f_s is not None:
-            both = self._check(self._f_s(np.concatenate([s + h, s - h]), t), np.concatenate([s, s]), t, "dr_ds")
-            m = s.shape[0]
-            return p, d, (both[:m] - both[m:]) / (2.0 * h)
         both = self._f_eval(np.concatenate([s + h, s - h]), t)
         m = s.shape[0]
         return p, d, (both[:m] - 2.0 * p + both[m:]) / (h * h)
