@@ -7,7 +7,9 @@ compiled kernel can evaluate without calling back into Python:
 - :class:`~curvefield.curves.SampledCurve`, static or time-varying (the spline at ``t``),
   on R^n or on a torus;
 - the library's formulas (``figure_eight``, ``deforming_saddle``, ``trefoil``,
-  ``ellipse``/``circle``, ``segment``), recognised by their ``_kernel_spec`` tag.
+  ``ellipse``/``circle``, ``segment``), recognised by their ``_kernel_spec`` tag;
+- formula curves (:func:`~curvefield.curves.from_formulas`), whose program one compiled
+  interpreter runs (:mod:`curvefield._compiled.program`, :mod:`.formulas`).
 
 A user's :class:`~curvefield.curves.ParametricCurve` stays on the numpy path
 (:func:`kernel_for` returns None). numba is imported on first use, never by
@@ -39,6 +41,7 @@ import os
 
 import numpy as np
 
+from ..curves.formula import FormulaCurve
 from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
@@ -306,6 +309,10 @@ def _formula_kernel(curve, t, spec, index=None):
     from .curves import KIND_CODES, KIND_SADDLE
 
     name, params = spec
+    if name == "program":  # a FormulaCurve: its program runs on the compiled machine
+        from .formulas import program_kernel
+
+        return program_kernel(curve, t, index)
     kind = KIND_CODES.get(name)
     if kind is None:
         return None
@@ -343,7 +350,7 @@ def kernel_for(curve, t: float = 0.0) -> Kernel | None:
         return None
     if type(curve) is SampledCurve:
         k = _sampled_kernel(curve, t)
-    elif type(curve) is ParametricCurve and getattr(curve, "_kernel_spec", None) is not None:
+    elif type(curve) in (ParametricCurve, FormulaCurve) and getattr(curve, "_kernel_spec", None) is not None:
         k = _formula_kernel(curve, t, curve._kernel_spec)
     else:
         return None
@@ -436,6 +443,8 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
     out, status = k.evaluate(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
                              field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates,
                              tie_atol, with_candidates)
+    if out is None:  # the kernel hands this query to the numpy path (formulas.ProgramKernel)
+        return None
     if status:
         # The numpy kernel raises with its full message (degenerate tangent first); if it
         # does not (a borderline case decided the other way by round-off), its values stand.

@@ -1,8 +1,9 @@
 """Compiled evaluators of ``r(s, t)`` and its derivatives, one point at a time.
 
 One dispatch on an integer ``kind`` code (the ``KIND_*`` constants) covers the piecewise
-cubic of :class:`~curvefield.curves.SampledCurve` and the formulas of the curve library
-(:mod:`curvefield.curves.library`). Each evaluator writes into caller-owned arrays of
+cubic of :class:`~curvefield.curves.SampledCurve`, the formulas of the curve library
+(:mod:`curvefield.curves.library`) and the programs of formula curves (``KIND_PROGRAM``,
+:mod:`curvefield._compiled.program`). Each evaluator writes into caller-owned arrays of
 length ``n`` and repeats the numpy kernels' arithmetic operation by operation, so the
 results agree with them to a few ulps.
 
@@ -29,10 +30,12 @@ import math
 import numpy as np
 
 from ._jit import njit
+from .program import KIND_PROGRAM, program_coarse, program_evaluate, program_time_factors, program_velocity
 
 __all__ = [
     "KIND_SPLINE", "KIND_FIGURE_EIGHT", "KIND_SADDLE", "KIND_TREFOIL", "KIND_ELLIPSE", "KIND_SEGMENT",
-    "KIND_CODES", "time_factors", "evaluate", "velocity", "coarse_points", "measure_coarse", "difference_norm2",
+    "KIND_PROGRAM", "KIND_CODES", "time_factors", "evaluate", "velocity", "coarse_points", "measure_coarse",
+    "difference_norm2",
 ]
 
 KIND_SPLINE = 0
@@ -41,6 +44,7 @@ KIND_SADDLE = 2  # eq. (55): params (c1, c2, c3, omega1, omega2, h0)
 KIND_TREFOIL = 3  # eq. (57): no params
 KIND_ELLIPSE = 4  # params (a, b, *centre), dimension len(centre)
 KIND_SEGMENT = 5  # params (*start, *end), open, s in [0, 1]
+# KIND_PROGRAM = 6: a formula curve's program in params (see curvefield._compiled.program)
 
 #: ``_kernel_spec`` names of the library curves and their codes.
 KIND_CODES = {
@@ -173,13 +177,18 @@ def _formula(kind, params, s, tf, r, d1, d2):
             r[j] = p + s * d
             d1[j] = d
             d2[j] = 0.0
+    elif kind == KIND_PROGRAM:
+        program_evaluate(params, s, tf, r, d1, d2)
 
 
 @njit(**_OPTS)
 def time_factors(kind, params, t):
     """The factors of a formula that depend only on ``t``, computed once per call:
     ``[t, cos(omega1 t), sin(omega1 t), cos(omega2 t), sin(omega2 t)]`` for the saddle,
-    ``[t, 0, 0, 0, 0]`` otherwise. ``evaluate`` and ``velocity`` take them as ``tf``."""
+    the fixed registers of a program (``program_time_factors``), ``[t, 0, 0, 0, 0]``
+    otherwise. ``evaluate`` and ``velocity`` take them as ``tf``."""
+    if kind == KIND_PROGRAM:
+        return program_time_factors(params, t)
     tf = np.zeros(5)
     tf[0] = t
     if kind == KIND_SADDLE:
@@ -220,6 +229,8 @@ def velocity(kind, params, s, tf, out):
         out[0] = w1 * (-sr * v0 - c * v1) + (c * 0.0 - sr * 0.0)
         out[1] = w1 * (c * v0 - sr * v1) + (sr * 0.0 + c * 0.0)
         out[2] = w1 * (0.0 * v2) + z
+    elif kind == KIND_PROGRAM:
+        program_velocity(params, s, tf, out)
     else:
         for j in range(out.shape[0]):
             out[j] = 0.0
@@ -230,11 +241,14 @@ def coarse_points(kind, params, knots, coef, offset, closed, grid, basis, tf, ou
     """Coarse samples ``r(grid, t)`` of a time-varying formula into ``out (m, n)``.
 
     ``basis`` holds t-independent columns computed once per curve: for the deforming
-    saddle ``cos(grid)`` and ``sin(grid)`` (as numpy computes them), so that only the
-    time factors are evaluated per call.
+    saddle ``cos(grid)`` and ``sin(grid)`` (as numpy computes them), for a program the
+    values of ``s`` alone that ``r`` needs (``program_basis``, ``(nb, m)``), so that only
+    the time factors and what mixes ``s`` and ``t`` are evaluated per call.
     """
     m = grid.shape[0]
-    if kind == KIND_SADDLE:
+    if kind == KIND_PROGRAM:
+        program_coarse(params, basis, tf, out)
+    elif kind == KIND_SADDLE:
         c1, c2, c3, h0 = params[0], params[1], params[2], params[5]
         c, sr = tf[1], tf[2]
         k3 = c3 * tf[3]
