@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from curvefield.bench import paper_field, saddle_formula, user_saddle
+from curvefield.bench import formula_saddle, paper_field, saddle_formula, user_saddle
 from curvefield.cli import main
 
 CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
-         "user_saddle_single", "sampled_ratio", "memory", "first_call", "import")
+         "user_saddle_single", "formula_saddle_batch", "formula_saddle_single", "sampled_ratio", "memory", "first_call", "import")
 
 
 def _numbers(obj):
@@ -107,3 +107,15 @@ def test_user_saddle_is_the_saddle_of_eq_55():
     h = 1e-6
     np.testing.assert_allclose((r(s + h, 10.0) - r(s - h, 10.0)) / (2 * h), dr_ds(s, 10.0), atol=1e-7)
     np.testing.assert_allclose((r(s, 10.0 + h) - r(s, 10.0 - h)) / (2 * h), dr_dt(s, 10.0), atol=1e-7)
+
+
+def test_formula_saddle_is_the_saddle_of_eq_55():
+    from curvefield.curves import deforming_saddle
+
+    c, ref = formula_saddle(), deforming_saddle()
+    s = np.linspace(0.0, 2.0 * np.pi, 17)
+    for t in (0.0, 10.0, 37.5):
+        np.testing.assert_allclose(c.evaluate(s, t), ref.evaluate(s, t), atol=1e-12)
+        np.testing.assert_allclose(c.derivative(s, t), ref.derivative(s, t), atol=1e-12)
+        np.testing.assert_allclose(c.second_derivative(s, t), ref.second_derivative(s, t), atol=1e-12)
+        np.testing.assert_allclose(c.time_derivative(s, t), ref.time_derivative(s, t), atol=1e-12)

@@ -157,6 +157,15 @@ def saddle_formula(c1=5.0, c2=5.0, c3=3.5, omega1=0.05, omega2=0.025, h0=7.0):
     return r, dr_ds, dr_dt
 
 
+def formula_saddle():
+    """The saddle of eq. (55) as formula text (:func:`~curvefield.curves.from_formulas`)."""
+    from .curves import from_formulas
+
+    return from_formulas(["cos(omega1*t)*c1*cos(s) - sin(omega1*t)*c2*sin(s)",
+                          "sin(omega1*t)*c1*cos(s) + cos(omega1*t)*c2*sin(s)",
+                          "h0 + c3*cos(omega2*t)*cos(s)**2"], params=SADDLE, name="deforming saddle (eq. 55)")
+
+
 def user_saddle():
     """The saddle of eq. (55) as a user's :class:`~curvefield.ParametricCurve` (no ``_kernel_spec``)."""
     from .curves import ParametricCurve
@@ -493,7 +502,7 @@ def machine() -> dict:
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
-        usable = os.cpu_count()
+        usable = os.cpu_count() or 1
     env = {k: os.environ[k] for k in ("CURVEFIELD_NO_COMPILED", "NUMBA_NUM_THREADS", "OPENBLAS_CORETYPE")
            if k in os.environ}
     try:
@@ -566,6 +575,9 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         Row("user_saddle_batch", f"saddle as a user's numpy ParametricCurve (eq. 55, analytic dr_ds, dr_dt, "
             f"no _kernel_spec), N = {_sci(sz.user_batch)}", "us per point", 10.0),
         Row("user_saddle_single", "user's saddle, one point per call", "us per call", 150.0),
+        Row("formula_saddle_batch", f"the same saddle as a user's formula text (curves.from_formulas, compiled), "
+            f"N = {_sci(sz.user_batch)}", "us per point", 10.0),
+        Row("formula_saddle_single", "formula saddle, one point per call", "us per call", 150.0),
         Row("sampled_ratio", f"static SampledCurve (letter U resampled), m = {_sci(m_big)} vs m = {_sci(m_small)}, "
             f"N = {_sci(sz.sampled_batch)}", "time per point, ratio", 3.0),
         Row("memory", f"figure-eight of eq. 54, {_sci(N_mem)} points in 3-D, one call", "peak RSS increase, MB",
@@ -617,7 +629,21 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         checks["user_saddle_vs_builtin_max_abs_psi_difference"] = float(
             np.max(np.abs(f(X[:k], SADDLE_T) - builtin(X[:k], SADDLE_T))))
         for r in rows:
-            r.note = "t = 10 s; a user's curve stays on the numpy path"
+            r.note = "t = 10 s; a user's function: the coarse stage compiled, the refinement on numpy"
+
+    # 5b-6b: the same saddle as formula text, the user's route to the compiled kernels.
+    def formula_case():
+        f = VectorField(formula_saddle(), 2.1, ArctanGain(1.8))
+        X = _space_points(sz.user_batch)
+        rows = [R["formula_saddle_batch"], R["formula_saddle_single"]]
+        checks["formula_saddle_vs_baseline"] = _pair(rows, f, SADDLE_T, X, sz.user_single, saddle_baseline(f),
+                                                     sz.baseline, repeats)
+        builtin = VectorField(deforming_saddle(**SADDLE), 2.1, ArctanGain(1.8))
+        k = min(X.shape[0], 1000)
+        checks["formula_saddle_vs_builtin_max_abs_psi_difference"] = float(
+            np.max(np.abs(f(X[:k], SADDLE_T) - builtin(X[:k], SADDLE_T))))
+        for r in rows:
+            r.note = "t = 10 s; formulas parsed by sympy, run by the compiled program interpreter"
 
     # 7: a long sampled curve against a short one (how the closest point scales with m).
     def sampled_case():
@@ -668,6 +694,7 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         ("letter U (batch, one per call, baseline, UAIBot)", letter_case, ("letter_batch", "letter_single")),
         ("deforming saddle, built-in", saddle_case, ("saddle_batch", "saddle_single")),
         ("deforming saddle, user's ParametricCurve", user_case, ("user_saddle_batch", "user_saddle_single")),
+        ("deforming saddle, user's formula text", formula_case, ("formula_saddle_batch", "formula_saddle_single")),
         (f"sampled curve, m = {m_small} vs {m_big}", sampled_case, ("sampled_ratio",)),
         (f"memory of a {N_mem}-point call (subprocess)", memory_case, ("memory",)),
         ("first call after import (subprocesses)", first_case, ("first_call",)),
@@ -738,14 +765,15 @@ def format_table(result: dict) -> str:
     lines += ["", "notes:"] + [f"- {', '.join(ids)}: {note}" for note, ids in notes.items()]
     lines += ["", "checks (the fields agree):"]
     for key, label in (("letter_vs_baseline", "letter U"), ("saddle_vs_baseline", "built-in saddle"),
-                       ("user_saddle_vs_baseline", "user's saddle")):
+                       ("user_saddle_vs_baseline", "user's saddle"), ("formula_saddle_vs_baseline", "formula saddle")):
         if key in c:
             a = c[key]
             lines.append(f"- ours vs the paper's algorithm, {label}: cosine between the two fields min "
                          f"{a['min_cos']:.6f}, median {a['median_cos']:.9f} on {a['points']} points")
-    key = "user_saddle_vs_builtin_max_abs_psi_difference"
-    if key in c:
-        lines.append(f"- user's saddle (numpy path) vs the built-in saddle: max |psi difference| = {c[key]:.2e}")
+    for key, label in (("user_saddle_vs_builtin_max_abs_psi_difference", "user's saddle (numpy refinement)"),
+                       ("formula_saddle_vs_builtin_max_abs_psi_difference", "formula saddle (compiled)")):
+        if key in c:
+            lines.append(f"- {label} vs the built-in saddle: max |psi difference| = {c[key]:.2e}")
     if peer["available"]:
         same, own = peer["angle_same_gain_deg"], peer["angle_own_gains_deg"]
         lines += [
