@@ -37,7 +37,8 @@ def as_finite_array(value, name: str, *, ndim_min: int = 0) -> np.ndarray:
         raise TypeError(f"{name} must be numeric, got a {type(value).__name__}")
     try:
         complex_input = np.iscomplexobj(value)
-        a = None if complex_input else np.array(value, dtype=np.float64)
+        if not complex_input:
+            a = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}: {exc}") from None
     if complex_input:

@@ -25,7 +25,7 @@ def _stack(*cols):
 def _with_spec(curve: ParametricCurve, kind: str, *params) -> ParametricCurve:
     """Tag a library curve with its formula's name and constants, so that a compiled
     kernel can evaluate the same formula without calling back into Python."""
-    curve._kernel_spec = (kind, tuple(float(p) for p in params))
+    curve._kernel_spec = (kind, tuple(float(p) for p in params))  # type: ignore[attr-defined]
     return curve
 
 

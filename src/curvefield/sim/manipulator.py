@@ -66,6 +66,7 @@ import math
 import numbers
 import pathlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -647,7 +648,8 @@ def plan_joint_path(task: CircleTask = CircleTask(), *, q_seed=None, points_per_
         q_arr = np.array(qs).reshape(-1, n)
         return JointPath("infeasible", message, task, q_arr, np.array(ths), 0, zeros, None, worst_p, worst_z)
 
-    qs, ths = [], []
+    qs: list[np.ndarray] = []
+    ths: list[float] = []
     worst_p = worst_z = 0.0
     q_prev = q_prev2 = None
     for j in range(max_laps * m + 1):  # capped: at most max_laps laps
@@ -712,7 +714,7 @@ def joint_space_field(path: JointPath, v_r: float = 1.0, kf: float = 5.0) -> Vec
     """
     if not isinstance(path, JointPath):
         raise TypeError(f"path must be a JointPath, got {type(path).__name__}")
-    if not path.success:
+    if not path.success or path.curve is None:
         raise ValueError(f"path must be a successful JointPath, got status {path.status!r}: {path.message}")
     return VectorField(path.curve, v_r=as_positive(v_r, "v_r"), gain=ArctanGain(as_positive(kf, "kf")))
 
@@ -967,7 +969,7 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
 
     task = path.task
     n_c = task.basis[2]
-    circle = dict(circle_centre=np.array(task.centre), circle_radius=task.radius, circle_normal=n_c)
+    circle: dict[str, Any] = dict(circle_centre=np.array(task.centre), circle_radius=task.radius, circle_normal=n_c)
     if not path.success:
         empty = np.zeros((0, 6))
         return ManipulatorResult(
@@ -1070,7 +1072,7 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
         if status == "step limit":
             count = k + 1
             break
-    out = {key: val[:count].copy() for key, val in rec.items()}
+    out: dict[str, Any] = {key: val[:count].copy() for key, val in rec.items()}
     delta = np.linalg.norm(out["command"] - out["velocity"], axis=-1)
     return ManipulatorResult(status=status, message=message, delta_u_measured=delta, joint_curve=path.curve,
                              laps=path.laps, **out, **circle)

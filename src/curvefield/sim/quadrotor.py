@@ -854,7 +854,7 @@ def simulate_quadrotor(field: VectorField, p0, duration: float, *, params: Quadr
         thrust_disturbance=np.zeros(T), rate_disturbance=np.zeros((T, 3)),
     )
 
-    if not prm.max_thrust > prm.hover_thrust:
+    if not (prm.max_thrust or 0.0) > prm.hover_thrust:  # (a float after __post_init__)
         tau, omega, diag = controller._command(fld, prm, p, v, R, float(times[0]), None)
         _record(rec, 0, p, v, R, tau, omega, diag)
         return _result(rec, times, 1, "infeasible",
