@@ -6,10 +6,11 @@ command ``Psi(x, t)`` of constant norm ``v_r`` that converges to the curve and f
 """
 
 from . import analysis, curves, gains
-from .curves import Curve, ParametricCurve, SampledCurve
+from .curves import Curve, ParametricCurve, SampledCurve, load_curve
 from .errors import AssumptionError, CurveEvaluationError, DegenerateCurveError
 from .field import FieldSample, VectorField
 from .gains import ArctanGain, CustomGain, Gain, RationalGain
+from .guidance import Guidance
 from .projection import Projection, closest_point
 
 __version__ = "0.1.0"
@@ -17,9 +18,11 @@ __version__ = "0.1.0"
 __all__ = [
     "VectorField",
     "FieldSample",
+    "Guidance",
     "ParametricCurve",
     "SampledCurve",
     "Curve",
+    "load_curve",
     "closest_point",
     "Projection",
     "Gain",

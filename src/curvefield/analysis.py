@@ -326,3 +326,242 @@ def approachability(field: VectorField, x_P, t: float = 0.0) -> Approachability:
     G = float(field.gain.G(D))
     thr = unapproachability_threshold(K)
     return Approachability(K=K, threshold=thr, G=G, distance=D, unapproachable=bool(G > thr))
+
+
+# ---------------------------------------------------------------------------------------
+# Chunked evaluation on regular grids: dask arrays, one block at a time.
+# ---------------------------------------------------------------------------------------
+
+# Points of one block by default: the field's temporaries on a block stay near 100 MB.
+GRID_BLOCK_POINTS = 1 << 18
+_COMPONENT_INDEX = "Z"  # the index letter of the vector components in blockwise
+
+
+def _dask_array():
+    try:
+        import dask.array as da
+    except ImportError:
+        raise ImportError("chunked grid evaluation needs dask: pip install curvefield[dask]") from None
+    return da
+
+
+def _grid_axes(axes, n: int | None) -> list[np.ndarray]:
+    """The axes of a regular grid: ``n`` finite, strictly increasing 1-D arrays."""
+    if isinstance(axes, np.ndarray) and axes.ndim != 2:
+        raise ValueError(f"axes must be a sequence of 1-D arrays, one per coordinate, got an array of shape "
+                         f"{axes.shape}")
+    try:
+        items = list(axes)
+    except TypeError:
+        raise TypeError(f"axes must be a sequence of 1-D arrays, one per coordinate, got {type(axes).__name__}") \
+            from None
+    if n is not None and len(items) != n:
+        raise ValueError(f"axes must hold one axis per coordinate of the curve ({n}), got {len(items)}")
+    if not 1 <= len(items) <= 25:
+        raise ValueError(f"axes must hold between 1 and 25 axes, got {len(items)}")
+    out = []
+    for k, a in enumerate(items):
+        a = as_finite_array(a, f"axes[{k}]")
+        if a.ndim != 1 or a.size == 0:
+            raise ValueError(f"axes[{k}] must be a non-empty 1-D array, got shape {a.shape}")
+        if a.size > 1 and not np.all(np.diff(a) > 0.0):
+            raise ValueError(f"axes[{k}] must be strictly increasing")
+        out.append(a)
+    return out
+
+
+def _grid_chunks(chunks, sizes) -> tuple[int, ...]:
+    d = len(sizes)
+    if chunks is None:
+        per = max(1, int(round(GRID_BLOCK_POINTS ** (1.0 / d))))
+        return tuple(min(per, m) for m in sizes)
+    if isinstance(chunks, (int, np.integer)) and not isinstance(chunks, (bool, np.bool_)):
+        c = as_int(chunks, "chunks", minimum=1)
+        return tuple(min(c, m) for m in sizes)
+    try:
+        items = list(chunks)
+    except TypeError:
+        raise TypeError(f"chunks must be None, an integer or one integer per axis, got {type(chunks).__name__}") \
+            from None
+    if len(items) != d:
+        raise ValueError(f"chunks must hold one block length per axis ({d}), got {len(items)}")
+    return tuple(min(as_int(c, f"chunks[{k}]", minimum=1), m) for k, (c, m) in enumerate(zip(items, sizes)))
+
+
+def _grid_points(axs) -> np.ndarray:
+    """The points of the grid of ``axs``, ``(*lengths, n)``, in ``meshgrid(..., indexing='ij')`` order."""
+    return np.stack(np.meshgrid(*axs, indexing="ij"), axis=-1)
+
+
+def grid_resolution(axes) -> float:
+    """The median distance from each point of the regular grid of ``axes`` to its nearest other point.
+
+    The same number :func:`singular_points` infers from the grid's points (its default
+    tolerance is ``sqrt(n)`` times it), computed from the axes alone: a point's nearest
+    neighbour is along an axis, at the smallest of its adjacent gaps, and the
+    distribution of that minimum over the grid is a product over the axes, so its median
+    follows from counts without building the grid.
+
+    Examples
+    --------
+    >>> grid_resolution([[0.0, 0.5, 1.0, 2.0], [0.0, 2.0, 3.0]])
+    0.5
+    """
+    import math
+
+    axs = _grid_axes(axes, None)
+    gaps = []
+    for a in axs:
+        d = np.diff(a)
+        if d.size == 0:
+            gaps.append(np.full(1, np.inf))
+        else:
+            gaps.append(np.minimum(np.concatenate(([np.inf], d)), np.concatenate((d, [np.inf]))))
+    total = math.prod(g.size for g in gaps)
+    if total < 2:
+        raise ValueError("axes must give a grid of at least 2 points to infer a resolution; pass tolerance")
+    ordered = [np.sort(g) for g in gaps]
+    values = np.unique(np.concatenate(ordered))
+    values = values[np.isfinite(values)]
+
+    def kth(k):  # the k-th smallest (0-based) nearest-neighbour distance over the grid
+        for v in values:  # capped: at most sum of the axes' lengths values
+            above = math.prod(int(g.size - np.searchsorted(g, v, side="right")) for g in ordered)
+            if total - above >= k + 1:
+                return float(v)
+        raise AssertionError("unreachable: the largest finite gap bounds every point's distance")
+
+    if total % 2:
+        return kth(total // 2)
+    return float((kth(total // 2 - 1) + kth(total // 2)) / 2.0)
+
+
+def _resolve(obj, kind, name):
+    """``obj`` itself, or what the zero-argument factory ``obj`` builds (checked)."""
+    built = obj if isinstance(obj, kind) else obj()
+    if not isinstance(built, kind):
+        raise TypeError(f"{name} must be a {kind.__name__} or a callable returning one, got {type(built).__name__}")
+    return built
+
+
+def _field_block(field, t, *axs):
+    return _resolve(field, VectorField, "field")(_grid_points(axs), t)
+
+
+def _singular_block(curve, t, tolerance, *axs):
+    return singular_points(_resolve(curve, Curve, "curve"), _grid_points(axs), t, tolerance=tolerance)
+
+
+def _blockwise(func, leading, axs, chunks, dtype, extra_axis):
+    import uuid  # deferred, with dask: only the chunked functions need them
+    import warnings
+
+    da = _dask_array()
+    letters = "abcdefghijklmnopqrstuvwxy"[: len(axs)]
+    pairs = []
+    for a, c, letter in zip(axs, chunks, letters):
+        pairs += [da.from_array(a, chunks=(c,)), letter]
+    out_index = letters + (_COMPONENT_INDEX if extra_axis else "")
+    new_axes = {_COMPONENT_INDEX: extra_axis} if extra_axis else None
+    meta = np.empty((0,) * len(out_index), dtype=dtype)
+    args = [x for v in leading for x in (v, None)]
+    # A fresh name per call: the graph holds objects (a field, a curve) that dask cannot hash.
+    name = f"{func.__name__.strip('_')}-{uuid.uuid4().hex}"
+    with warnings.catch_warnings():  # the outer product of the axes' blocks is the point
+        warnings.simplefilter("ignore", da.PerformanceWarning)
+        return da.blockwise(func, out_index, *args, *pairs, new_axes=new_axes, dtype=dtype, meta=meta, name=name,
+                            concatenate=True)
+
+
+def field_on_grid(field, axes, t: float = 0.0, *, chunks=None):
+    """The field ``Psi`` on the regular grid of ``axes``, as a dask array evaluated block by block.
+
+    Element ``[i, j, ..., :]`` is ``Psi(x, t)`` (eq. 25) at ``x = (axes[0][i], axes[1][j], ...)``,
+    the order of ``np.meshgrid(*axes, indexing='ij')``. The grid is never built whole:
+    each block builds its own points, so a grid far larger than memory can be reduced
+    (``.sum()``, ``.max()``), stored (``.to_zarr``) or sliced.
+
+    Parameters
+    ----------
+    field : VectorField or callable
+        The field, or a zero-argument callable that builds it in each block. A field
+        holds closures and locks that do not pickle: with dask's threaded (default) or
+        synchronous scheduler pass the field; on a ``distributed`` cluster pass a
+        picklable factory (a module-level function, or a ``functools.partial`` of one).
+        Note that a live ``distributed.Client`` becomes dask's default scheduler: then
+        ``.compute(scheduler="threads")`` keeps a plain field in this process.
+    axes : sequence of n 1-D arrays
+        The grid's coordinates along each axis, finite and strictly increasing.
+    t : float
+    chunks : int or sequence of int, optional
+        Points per block along each axis (default: about ``2**18`` points per block).
+
+    Returns
+    -------
+    dask.array.Array, shape (len(axes[0]), ..., len(axes[n-1]), n), float64
+
+    Raises
+    ------
+    ImportError
+        Without dask (``pip install curvefield[dask]``).
+
+    Examples
+    --------
+    >>> from curvefield import VectorField, ArctanGain
+    >>> from curvefield.curves import circle
+    >>> f = VectorField(circle(1.0), v_r=2.0, gain=ArctanGain(1.0))
+    >>> psi = field_on_grid(f, [np.linspace(-2, 2, 9), np.linspace(-2, 2, 7)], chunks=4)
+    >>> psi.shape, psi.numblocks
+    ((9, 7, 2), (3, 2, 1))
+    >>> float(np.linalg.norm(psi, axis=-1).max().compute().round(12))
+    2.0
+    """
+    f = _resolve(field, VectorField, "field")  # checked here, once, in this process
+    axs = _grid_axes(axes, f.curve.dim)
+    t = as_time(t)
+    sizes = tuple(a.size for a in axs)
+    return _blockwise(_field_block, (field, t), axs, _grid_chunks(chunks, sizes), np.float64, f.curve.dim)
+
+
+def singular_points_chunked(curve, axes, t: float = 0.0, *, tolerance: float | None = None, chunks=None):
+    """:func:`singular_points` on the regular grid of ``axes``, as a dask array of bool, block by block.
+
+    The criterion is that of :func:`singular_points` (each block calls it), and the
+    default tolerance is the same, ``sqrt(n)`` times the grid's resolution
+    (:func:`grid_resolution`), so the answer equals ``singular_points(curve, grid, t)``
+    on the whole grid ``np.meshgrid(*axes, indexing='ij')``, point for point, without
+    building it.
+
+    Parameters
+    ----------
+    curve : Curve or callable
+        The curve, or a zero-argument callable that builds it in each block (needed on a
+        ``distributed`` cluster, see :func:`field_on_grid`).
+    axes : sequence of n 1-D arrays
+        Finite, strictly increasing.
+    t : float
+    tolerance : float, optional
+        In length units (default ``sqrt(n) * grid_resolution(axes)``).
+    chunks : int or sequence of int, optional
+        Points per block along each axis (default: about ``2**18`` points per block).
+
+    Returns
+    -------
+    dask.array.Array of bool, shape (len(axes[0]), ..., len(axes[n-1]))
+
+    Examples
+    --------
+    >>> from curvefield.curves import circle
+    >>> axes = [np.linspace(-1, 1, 5), np.linspace(-1, 1, 5)]
+    >>> np.argwhere(singular_points_chunked(circle(2.0), axes, chunks=2).compute()).tolist()
+    [[2, 2]]
+    """
+    c = _resolve(curve, Curve, "curve")
+    axs = _grid_axes(axes, c.dim)
+    t = as_time(t)
+    tol = np.sqrt(c.dim) * grid_resolution(axs) if tolerance is None else as_positive(tolerance, "tolerance")
+    sizes = tuple(a.size for a in axs)
+    return _blockwise(_singular_block, (curve, t, float(tol)), axs, _grid_chunks(chunks, sizes), np.bool_, 0)
+
+
+__all__ += ["grid_resolution", "field_on_grid", "singular_points_chunked"]

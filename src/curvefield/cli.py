@@ -3,8 +3,10 @@
 
 ``main(argv) -> int`` parses the arguments and calls the public API; it returns the exit
 status (0: done, every selected experiment ran or is "not available", every benchmark
-case was measured; 1: an experiment or a benchmark case failed; 2: a usage error, e.g. an
-unknown experiment name; 130: interrupted). ``--help`` exits with 0 as every argparse
+case was measured, the simulated run ended as planned; 1: an experiment, a benchmark
+case or a simulated run failed (its files are still written); 2: a usage error, e.g. an
+unknown experiment or curve name, a bad sweep spec; for ``sweep``, 1 also when a run
+leaves its predicted tube; 130: interrupted). ``--help`` exits with 0 as every argparse
 program does.
 """
 
@@ -21,8 +23,11 @@ examples:
   curvefield reproduce --quick --out /tmp/repro   coarse grids and short flights (under a minute)
   curvefield reproduce --only letters flights --seed 3
   curvefield reproduce --list                     the experiments and the figures they make
+  curvefield field letter:U --plot u.png          arrows, singular set and paths of a field
+  curvefield simulate trefoil --robot quadrotor --x0=0.5,-0.5,0.5 --kf 3 --out quad --animate quad.gif
   curvefield bench                                the speed table: ours, the targets, the paper's algorithm, UAIBot
   curvefield bench --quick --json bench.json      reduced sizes (seconds), and the numbers as JSON
+  curvefield sweep examples/sweep_prop3.yaml --quick   Prop. 3 on many perturbed runs, on Dask
 """
 
 _BENCH_HELP = """\
@@ -72,8 +77,9 @@ def _positive_int(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``)."""
-    from . import __version__, bench
+    """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``, ``sweep``,
+    ``field``, ``simulate``)."""
+    from . import __version__, bench, commands, sweep
 
     parser = _Parser(prog="curvefield", description="Constructive time-varying vector fields (Rezende, Goncalves, "
                      "Pimenta, IEEE T-RO 2022).", epilog=_EXAMPLES,
@@ -98,6 +104,21 @@ def build_parser() -> argparse.ArgumentParser:
                          description=_BENCH_HELP, epilog=_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     bench.add_arguments(ben)
     ben.set_defaults(handler=_bench, parser=ben)
+    swp = sub.add_parser("sweep", help="a Monte Carlo study of Prop. 3 on Dask: every run against its tube",
+                         description=sweep.HELP, epilog=sweep.EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_arguments(swp)
+    swp.set_defaults(handler=_sweep, parser=swp)
+    fld = sub.add_parser("field", help="draw a field: arrows, singular set, paths (2-D or 3-D)",
+                         description=commands.FIELD_HELP, epilog=commands.FIELD_EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands.add_field_arguments(fld)
+    fld.set_defaults(handler=_field, parser=fld)
+    sim = sub.add_parser("simulate", help="simulate a robot on a curve: plots, CSV, animation",
+                         description=commands.SIMULATE_HELP, epilog=commands.SIMULATE_EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands.add_simulate_arguments(sim)
+    sim.set_defaults(handler=_simulate, parser=sim)
     return parser
 
 
@@ -192,3 +213,25 @@ def _bench(args, argv) -> int:
     except KeyboardInterrupt:
         print("curvefield bench: interrupted", file=sys.stderr)
         return 130
+
+
+def _sweep(args, argv) -> int:
+    from . import sweep
+
+    try:
+        return sweep.run_from_args(args)
+    except KeyboardInterrupt:
+        print("curvefield sweep: interrupted", file=sys.stderr)
+        return 130
+
+
+def _field(args, argv) -> int:
+    from . import commands
+
+    return commands.run_field(args)
+
+
+def _simulate(args, argv) -> int:
+    from . import commands
+
+    return commands.run_simulate(args)

@@ -1,0 +1,177 @@
+"""Guidance for a real control loop: one robot's velocity command, tick after tick.
+
+A robot's controller asks for a velocity command at its rate (a quadrotor's 100 Hz, an
+arm's 1 kHz). Between two ticks the field needs a little state of that robot (DESIGN
+rule 3: it lives in an object the caller owns, one per robot):
+
+- the last command, to choose among equally close closest points (a point not in U,
+  Def. 2): "a natural choice is the closest to the last vector that has been sent to
+  the robot to follow" (Sec. III, item 3), passed as ``prev`` to
+  :meth:`VectorField.evaluate`;
+- the last ``s*`` (eq. 1), the seed of a warm-started closest-point search;
+- the last time, so that a clock running backwards is caught.
+
+Examples
+--------
+>>> import numpy as np
+>>> from curvefield import ArctanGain, Guidance, VectorField
+>>> from curvefield.curves import circle
+>>> guide = Guidance(VectorField(circle(2.0), v_r=1.0, gain=ArctanGain(2.0)))
+>>> x = np.array([3.0, 0.0])
+>>> for k in range(3):  # a 10 Hz loop on a point robot x' = Psi
+...     v = guide.command(x, t=0.1 * k)
+...     x = x + 0.1 * v
+>>> v.shape, round(float(np.linalg.norm(v)), 12), guide.last.distance.shape
+((2,), 1.0, ())
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from ._validate import as_points, as_time
+from .field import FieldSample, VectorField
+
+__all__ = ["Guidance"]
+
+
+class Guidance:
+    """The field's velocity command for one robot, with the state kept between ticks.
+
+    Parameters
+    ----------
+    field : VectorField
+        The field ``Psi(x, t)`` of eq. (25). It is only read, so one field may serve a
+        whole fleet, each robot with its own :class:`Guidance`.
+
+    Attributes
+    ----------
+    field : VectorField
+    last : FieldSample or None
+        The field and its parts at the last commanded position (arrays of leading
+        shape ``()``: ``last.s`` is ``s*``, ``last.distance`` is ``D``,
+        ``last.ambiguous`` says that a tie between closest points was broken by the
+        previous command); None before the first command and after :meth:`reset`.
+
+    Notes
+    -----
+    Time: ``t`` must be finite and must not decrease from one command to the next (a
+    repeated ``t``, a second query in the same tick, is accepted). The stored command
+    and ``s*`` describe the robot's recent past; a clock that jumps back (a replayed log,
+    a restarted simulation) would make them describe the future, so it raises
+    ``ValueError``: call :meth:`reset` first.
+
+    A failed command (bad input, or :class:`~curvefield.errors.AssumptionError` where
+    the curve outruns the robot) leaves the state as it was.
+
+    Threads: separate objects share nothing but the read-only field and its pure caches,
+    so a fleet of them can be driven from a thread pool (the result is that of running
+    them one after the other). One object serves one control loop; a lock keeps its
+    state consistent if it is called from several threads anyway.
+
+    Examples
+    --------
+    Two closest points at the centre of a circle: the command follows the robot's
+    previous motion (Sec. III, item 3).
+
+    >>> import numpy as np
+    >>> from curvefield import ArctanGain, VectorField
+    >>> from curvefield.curves import circle
+    >>> field = VectorField(circle(1.0), v_r=1.0, gain=ArctanGain(1.0))
+    >>> guide = Guidance(field)
+    >>> v1 = guide.command([0.0, -1e-9], t=0.0)   # just below the centre: heads for (0, -1)
+    >>> v2 = guide.command([0.0, 0.0], t=0.01)    # at the centre, every point is closest
+    >>> bool(guide.last.ambiguous), bool(v2 @ v1 > 0.99)
+    (True, True)
+    """
+
+    def __init__(self, field: VectorField):
+        if not isinstance(field, VectorField):
+            raise TypeError(f"field must be a VectorField, got {type(field).__name__}")
+        self.field = field
+        self._lock = threading.Lock()
+        self._reset()
+
+    def __repr__(self) -> str:
+        return f"Guidance({self.field!r}, t={self._t!r}, s={self._s!r})"
+
+    # ----- state -----
+    def _reset(self):
+        self._prev: np.ndarray | None = None
+        self._s: float | None = None
+        self._t: float | None = None
+        self._last: FieldSample | None = None
+
+    def reset(self) -> None:
+        """Forget the last command, ``s*`` and time (a new run, or a clock restarted)."""
+        with self._lock:
+            self._reset()
+
+    @property
+    def last(self) -> FieldSample | None:
+        """The :class:`~curvefield.field.FieldSample` of the last command, or None."""
+        return self._last
+
+    @property
+    def previous(self) -> np.ndarray | None:
+        """The last command ``(n,)`` (a copy), or None."""
+        return None if self._prev is None else self._prev.copy()
+
+    @property
+    def s(self) -> float | None:
+        """The last ``s*`` (eq. 1), or None."""
+        return self._s
+
+    @property
+    def t(self) -> float | None:
+        """The time of the last command, or None."""
+        return self._t
+
+    # ----- the command -----
+    def command(self, position, t: float) -> np.ndarray:
+        """The velocity command ``Psi(position, t)`` (eq. 25), shape ``(n,)``, norm ``v_r``.
+
+        Parameters
+        ----------
+        position : array_like, shape (n,)
+            The robot's position, finite, in the field's space (``n = field.curve.dim``).
+        t : float
+            The time of the tick, seconds: finite and not below the last command's time.
+
+        Returns
+        -------
+        ndarray (n,)
+            A new array (not shared with the stored state).
+
+        Raises
+        ------
+        TypeError, ValueError
+            ``position`` of the wrong shape or not finite; ``t`` not finite or earlier
+            than the last command's time.
+        AssumptionError
+            The curve moves faster than ``v_r`` there (Assumption 3), unless the field
+            was built with ``on_fast_curve='saturate'``.
+        """
+        n = self.field.curve.dim
+        x = as_points(position, n, "position")
+        if x.shape != (n,):
+            raise ValueError(f"position must be one point of shape ({n},), got shape {x.shape}; "
+                             "use one Guidance per robot")
+        t = as_time(t)
+        with self._lock:
+            if self._t is not None and t < self._t:
+                raise ValueError(f"t must not decrease: got t = {t!r} after t = {self._t!r}; "
+                                 "call reset() to start again from an earlier time")
+            sample = self._sample(x, t)
+            self._last = sample
+            self._prev = np.array(sample.psi)
+            self._s = float(sample.s)
+            self._t = t
+            return self._prev.copy()
+
+    def _sample(self, x: np.ndarray, t: float) -> FieldSample:
+        # The one place that calls the field: when VectorField.evaluate takes a warm
+        # start, self._s is its seed (the closest point moves little between ticks).
+        return self.field.evaluate(x, t, prev=self._prev)
