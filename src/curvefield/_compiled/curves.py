@@ -58,7 +58,7 @@ KIND_CODES = {
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def _spline(knots, coef, offset, closed, s, r, d1, d2):
     # SampledCurve's _Spline.evaluate for one s.
     if closed:
@@ -200,7 +200,7 @@ def time_factors(kind, params, t):
     return tf
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2):
     """``r(s, t)``, ``dr/ds`` and ``d2r/ds2`` into ``r``, ``d1``, ``d2`` (each ``(n,)``), with
     ``tf = time_factors(kind, params, t)``.

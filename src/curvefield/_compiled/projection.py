@@ -282,7 +282,7 @@ def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2)
 # Refinement
 # --------------------------------------------------------------------------------------
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2):
     """``g(s) = -D(s)^T r'(s)`` (eq. 12)."""
     evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2)
