@@ -25,7 +25,7 @@ module only when it is run: an experiment whose module is missing or does not im
 Examples
 --------
 >>> [e.name for e in EXPERIMENTS]
-['components', 'letters', 'flights', 'trefoil', 'manipulator', 'torus']
+['components', 'letters', 'flights', 'trefoil', 'manipulator', 'torus', 'rotorpy']
 >>> get_experiment("letters").figures
 ('fig04_letters.png',)
 """
@@ -115,6 +115,9 @@ EXPERIMENTS: tuple[Experiment, ...] = (
                "Figs. 11-12: a 6-DOF arm following a curve in joint space on the torus (Sec. VI-E)"),
     Experiment("torus", "curvefield.experiments.fig13_torus", ("fig13_torus.png",),
                "Fig. 13: replication of a curve on the torus T_1 = 4 pi, T_2 = 2 pi (Appendix)"),
+    Experiment("rotorpy", "curvefield.experiments.rotorpy_flights", ("rotorpy_flights.png",),
+               "Eqs. (54), (55), (57) flown in RotorPy, an independent multirotor simulator, next to the model of "
+               "eq. (56)"),
 )
 
 #: The valid experiment names, in the registry's order.
@@ -325,7 +328,7 @@ def _worker(name, out_dir, quick, seed, messages):
 
 def _order_for_pool(names):
     """Longest first, so the flights do not start last (a rough cost ranking)."""
-    cost = {"flights": 0, "manipulator": 1, "letters": 2, "trefoil": 3, "torus": 4, "components": 5}
+    cost = {"rotorpy": -1, "flights": 0, "manipulator": 1, "letters": 2, "trefoil": 3, "torus": 4, "components": 5}
     return sorted(names, key=lambda n: cost.get(n, 9))
 
 
