@@ -22,7 +22,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-from curvefield import (  # noqa: E402
+from curvefield import (
     ArctanGain,
     AssumptionError,
     CustomGain,
@@ -30,13 +30,13 @@ from curvefield import (  # noqa: E402
     RationalGain,
     SampledCurve,
     VectorField,
+    _compiled,
 )
-from curvefield import _compiled  # noqa: E402
-from curvefield import projection as np_projection  # noqa: E402
-from curvefield._compiled import projection as c_projection  # noqa: E402
-from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, letter, segment, trefoil  # noqa: E402
-from curvefield.projection import _coarse_geometry  # noqa: E402
-from curvefield.projection import project_numpy as project  # noqa: E402  (the numpy reference)
+from curvefield import projection as np_projection
+from curvefield._compiled import projection as c_projection
+from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, letter, segment, trefoil
+from curvefield.projection import _coarse_geometry
+from curvefield.projection import project_numpy as project  # the numpy reference
 
 TWO_PI = 2.0 * np.pi
 RTOL = 1e-9
@@ -473,3 +473,25 @@ def test_previous_command_breaks_ties_like_numpy(name):
         assert_components_equal(got, ref, 1.5)
         for k in ("s", "closest_point", "distance_vector"):
             assert np.all(_close(got[k], ref[k], 1e-12)), k
+
+
+def test_a_changed_source_drops_every_cached_kernel(tmp_path):
+    """numba checks only a function's own file: any edit in the package must drop the cache."""
+    from curvefield._compiled._jit import STAMP, drop_stale_cache
+
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "b.py").write_text("y = 2\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    kernels = [cache / "a.f-1.py311.nbi", cache / "b.g-2.py311.1.nbc"]
+    for f in kernels:
+        f.write_bytes(b"machine code")
+    assert drop_stale_cache(tmp_path)  # no stamp yet: dropped
+    assert not any(f.exists() for f in kernels) and (cache / STAMP).exists()
+    for f in kernels:
+        f.write_bytes(b"machine code")
+    assert not drop_stale_cache(tmp_path)  # unchanged sources: kept
+    assert all(f.exists() for f in kernels)
+    (tmp_path / "b.py").write_text("y = 3\n")  # the other module changed
+    assert drop_stale_cache(tmp_path)
+    assert not any(f.exists() for f in kernels)
