@@ -14,7 +14,9 @@ from html import escape
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
-_ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|data|attr|exc|obj|const):<code>(?P<tilde>~?)(?P<name>[\w.]+)</code>")
+_ROLE = re.compile(
+    r":(?:py:)?(?:func|class|meth|mod|data|attr|exc|obj|const):<code>(?P<tilde>~?)(?P<name>[\w.]+)</code>"
+)
 
 
 def _gallery():

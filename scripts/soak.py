@@ -348,7 +348,7 @@ def soak_family(name, make, evals, seed, check_every, props, memory, progress):
 def _table(report) -> str:
     rows = [("section", "evaluations", "non-finite", "norm viol.", "wrong x* / checked", "exceptions", "time [s]")]
     it = report["integration"]
-    rows.append(("saddle RK4 (%d steps)" % it["steps"], str(4 * it["steps"]), str(it["non_finite"]),
+    rows.append((f"saddle RK4 ({it['steps']:d} steps)", str(4 * it["steps"]), str(it["non_finite"]),
                  str(it["norm_violations"]), f"{it['wrong_closest_points']} / {it['checked']}",
                  str(sum(it["exceptions"].values())), f"{it['wall_time_s']:.1f}"))
     for name, f in report["families"].items():

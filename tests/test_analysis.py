@@ -493,7 +493,10 @@ def _scalar_reference(D0, c, T, dt=1e-3):
     out = [D.copy()]
     n = int(round(T / dt))
     for k in range(n):
-        k1 = f(D); k2 = f(D + 0.5 * dt * k1); k3 = f(D + 0.5 * dt * k2); k4 = f(D + dt * k3)
+        k1 = f(D)
+        k2 = f(D + 0.5 * dt * k1)
+        k3 = f(D + 0.5 * dt * k2)
+        k4 = f(D + dt * k3)
         D = D + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         if (k + 1) % 10 == 0:
             out.append(D.copy())

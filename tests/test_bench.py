@@ -16,7 +16,8 @@ from curvefield.bench import formula_saddle, paper_field, saddle_formula, user_s
 from curvefield.cli import main
 
 CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
-         "user_saddle_single", "formula_saddle_batch", "formula_saddle_single", "sampled_ratio", "memory", "first_call", "import")
+         "user_saddle_single", "formula_saddle_batch", "formula_saddle_single", "sampled_ratio", "memory", "first_call",
+         "import")
 
 
 def _numbers(obj):

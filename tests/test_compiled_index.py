@@ -18,15 +18,13 @@ import pytest
 
 pytest.importorskip("numba")
 
-from curvefield import SampledCurve  # noqa: E402
-from curvefield import _compiled  # noqa: E402
-from curvefield._compiled import projection as c_projection  # noqa: E402
-from curvefield.curves import letter  # noqa: E402
-from curvefield.curves.letters import _OUTLINES, _filleted_pieces  # noqa: E402
-from curvefield.projection import _coarse_geometry  # noqa: E402
-from curvefield.projection import project_numpy  # noqa: E402
+from test_compiled import PROJ_KEYS, assert_projection_equal  # the same tolerances
 
-from test_compiled import PROJ_KEYS, assert_projection_equal  # noqa: E402  (the same tolerances)
+from curvefield import SampledCurve, _compiled
+from curvefield._compiled import projection as c_projection
+from curvefield.curves import letter
+from curvefield.curves.letters import _OUTLINES, _filleted_pieces
+from curvefield.projection import _coarse_geometry, project_numpy
 
 TWO_PI = 2.0 * np.pi
 SIZES = (3000, 20000, 100000)

@@ -17,15 +17,15 @@ import pytest
 
 pytest.importorskip("sympy")
 
-import curvefield  # noqa: E402
-from curvefield import CurveEvaluationError, DegenerateCurveError, SampledCurve, load_curve  # noqa: E402
-from curvefield.curves import (  # noqa: E402
+import curvefield
+from curvefield import CurveEvaluationError, DegenerateCurveError, SampledCurve, load_curve
+from curvefield.curves import (
     CurveFileError,
     FormulaCurve,
     FormulaError,
     deforming_saddle,
     dump_curve,
-    from_formulas,  # noqa: E402
+    from_formulas,
 )
 
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples" / "curves"

@@ -451,7 +451,8 @@ def test_mkdocs_build_strict(tmp_path):
     site = tmp_path / "site"
     env = dict(os.environ, MPLBACKEND="Agg", NO_MKDOCS_2_WARNING="1")
     proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet", "-f", str(MKDOCS_YML),
-                           "-d", str(site)], capture_output=True, text=True, timeout=120, cwd=ROOT, env=env, check=False)
+                           "-d", str(site)],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT, env=env, check=False)
     assert proc.returncode == 0, f"mkdocs build --strict failed:\n{proc.stdout}\n{proc.stderr}"
     assert (site / "index.html").is_file()
     api = (site / "api" / "curvefield" / "index.html").read_text(encoding="utf-8")

@@ -19,8 +19,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from curvefield import (ArctanGain, AssumptionError, FieldSample, ParametricCurve, RationalGain, SampledCurve,
-                        VectorField, closest_point)
+from curvefield import (
+    ArctanGain,
+    AssumptionError,
+    FieldSample,
+    ParametricCurve,
+    RationalGain,
+    SampledCurve,
+    VectorField,
+    closest_point,
+)
 from curvefield.analysis import local_speed
 from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, segment, trefoil
 

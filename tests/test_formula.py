@@ -28,7 +28,7 @@ from curvefield import (  # noqa: E402
     DegenerateCurveError,
     RationalGain,
     VectorField,
-    _compiled,  # noqa: E402
+    _compiled,
 )
 from curvefield.curves import FormulaCurve, FormulaError, deforming_saddle, figure_eight, from_formulas  # noqa: E402
 from curvefield.curves.formula import MAX_DEPTH, MAX_LENGTH, MAX_NODES, parse  # noqa: E402

@@ -201,7 +201,7 @@ def test_a_fleet_driven_from_a_thread_pool_equals_the_sequential_run(make):
     X = starts.copy()
     with cf.ThreadPoolExecutor(max_workers=4) as pool:
         for k in range(ticks):
-            V = list(pool.map(lambda i: guides[i].command(X[i], k * dt), range(len(guides))))
+            V = list(pool.map(lambda i, X=X, k=k: guides[i].command(X[i], k * dt), range(len(guides))))
             for i, (xs, _) in enumerate(sequential):
                 np.testing.assert_array_equal(X[i], xs[k])
             X = X + dt * np.array(V)

@@ -68,11 +68,11 @@ def brute_closest(r, s_range, x, *, dr=None, closed=True, periods=None, m=M_BRUT
         for i in loc[np.argsort(q[loc])][:keep]:
             si = s[i]
             lo, hi = (-ds, ds) if closed else (max(-ds, s0 - si), min(ds, s1 - si))
-            res = minimize_scalar(lambda d: d2(si + d, k), bounds=(lo, hi), method="bounded",
+            res = minimize_scalar(lambda d, si=si, k=k: d2(si + d, k), bounds=(lo, hi), method="bounded",
                                   options={"xatol": 1e-14})
             f, sb = min((res.fun, si + res.x), (q[i], si))
             if dr is not None:
-                def g(d):
+                def g(d, si=si, k=k):
                     sv = np.atleast_1d(si + d)
                     return float(-np.dot(x - r(sv)[0] - k, dr(sv)[0]))
                 if hi > lo and g(lo) < 0.0 < g(hi):

@@ -35,8 +35,8 @@ about a minute and a half on a shared 2-core machine.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -411,7 +411,7 @@ def reference_distance(case, X, t, M=6000):
         for _, j, k in cand[:8]:
             y = Y[j]
 
-            def g(sv):
+            def g(sv, y=y):
                 sv = np.array([sv])
                 return float(-(y - case.r(sv, t)[0]) @ case.dr(sv, t)[0])
 

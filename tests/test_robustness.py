@@ -32,8 +32,16 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from curvefield import (ArctanGain, CurveEvaluationError, CustomGain, DegenerateCurveError, ParametricCurve,
-                        SampledCurve, VectorField, closest_point)
+from curvefield import (
+    ArctanGain,
+    CurveEvaluationError,
+    CustomGain,
+    DegenerateCurveError,
+    ParametricCurve,
+    SampledCurve,
+    VectorField,
+    closest_point,
+)
 from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, letter
 from curvefield.sim import STATUSES, BoundedRandom, simulate_integrator
 

@@ -19,17 +19,17 @@ import pytest
 pytest.importorskip("distributed")
 pytest.importorskip("yaml")
 
-from curvefield import ArctanGain, RationalGain, VectorField, analysis  # noqa: E402
-from curvefield.analysis import (  # noqa: E402
+from curvefield import ArctanGain, RationalGain, VectorField, analysis
+from curvefield.analysis import (
     _grid_resolution,
     field_on_grid,
     grid_resolution,
     singular_points,
     singular_points_chunked,
 )
-from curvefield.cli import main  # noqa: E402
-from curvefield.curves import circle, deforming_saddle, ellipse, letter, trefoil  # noqa: E402
-from curvefield.sweep import (  # noqa: E402
+from curvefield.cli import main
+from curvefield.curves import circle, deforming_saddle, ellipse, letter, trefoil
+from curvefield.sweep import (
     COLUMNS,
     SweepResult,
     SweepSpecError,
@@ -121,7 +121,9 @@ def test_entry_time_is_eq_37_and_the_disturbance_is_bounded(quick_study):
 def test_same_realization_across_settings(quick_study):
     """Common random numbers: the disturbance of (realization, point) does not depend on the gain."""
     _, _, table = quick_study
-    key = lambda r: (r["curve"], r["kf"], r["v_r"], r["delta_u"], r["disturbance"], r["realization"], r["point"])
+    def key(r):
+        return r["curve"], r["kf"], r["v_r"], r["delta_u"], r["disturbance"], r["realization"], r["point"]
+
     by = {}
     for r in table.rows:
         if r["disturbance"] == "random":

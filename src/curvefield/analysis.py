@@ -12,16 +12,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
 from .errors import AssumptionError
 from .field import VectorField, _continuum_samples
-from .gains import ArctanGain, as_gain
+from .gains import ArctanGain, GainLike, as_gain
 from .projection import project
+
+if TYPE_CHECKING:
+    import dask.array
 
 __all__ = [
     "local_speed",
@@ -35,7 +41,7 @@ __all__ = [
 ]
 
 
-def local_speed(curve: Curve, times, samples: int | None = None) -> float:
+def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None) -> float:
     """``v_m``, the largest local speed ``|Pi_T dD/dt|`` of the curve (Assumption 3, eq. 8).
 
     ``Psi_T(x, t)`` depends on ``x`` only through ``s*(x, t)``, and every point of the
@@ -91,7 +97,7 @@ def local_speed(curve: Curve, times, samples: int | None = None) -> float:
     return best
 
 
-def _speeds(v_r, v_m):
+def _speeds(v_r: float, v_m: float) -> tuple[float, float]:
     v_r = as_positive(v_r, "v_r")
     v_m = as_nonnegative(v_m, "v_m")
     if not v_m < v_r:
@@ -102,7 +108,7 @@ def _speeds(v_r, v_m):
     return v_r, v_m
 
 
-def ultimate_bound(gain, v_r: float, v_m: float, delta_u: float) -> float:
+def ultimate_bound(gain: GainLike, v_r: float, v_m: float, delta_u: float) -> float:
     """Radius of the invariant tube ``I(t)``: ``G^-1(Delta_u / (v_r - v_m))`` (eq. 32).
 
     For ``G = (2/pi) atan(kf D)`` this is ``tan(pi/2 Delta_u/(v_r - v_m)) / kf`` (eq. 53).
@@ -184,7 +190,7 @@ def _grid_resolution(P: np.ndarray) -> float:
     return res
 
 
-def singular_points(curve: Curve, points, t: float = 0.0, tolerance: float | None = None) -> np.ndarray:
+def singular_points(curve: Curve, points: ArrayLike, t: float = 0.0, tolerance: float | None = None) -> np.ndarray:
     """Mask of the points that have more than one closest point on the curve (not in U).
 
     A point is flagged when two separate parts of the curve are within ``tolerance`` of
@@ -226,7 +232,7 @@ def singular_points(curve: Curve, points, t: float = 0.0, tolerance: float | Non
     return res["ambiguous"].reshape(P.shape[:-1])
 
 
-def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float):
+def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float) -> tuple[np.ndarray, np.ndarray, float]:
     """The closest points ``x*(x_P)`` and their unit tangents, ``(k, n)`` each."""
     res = project(curve, x_P[None], t, tie_tolerance=tolerance, K=16)
     if not res["ambiguous"][0]:
@@ -244,7 +250,7 @@ def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float):
     return y, d1 / np.linalg.norm(d1, axis=-1, keepdims=True), D
 
 
-def singular_constant(curve: Curve, x_P, t: float = 0.0, tolerance: float = 1e-8) -> float:
+def singular_constant(curve: Curve, x_P: ArrayLike, t: float = 0.0, tolerance: float = 1e-8) -> float:
     """``K(x_P) = max_y min_{z != y} 2 D |(z - y)^T T*(y)| / |z - y|^2`` (eqs. 42, 49).
 
     The max and min run over the closest points ``x*(x_P)`` of the singular point
@@ -304,7 +310,7 @@ class Approachability:
     unapproachable: bool
 
 
-def approachability(field: VectorField, x_P, t: float = 0.0) -> Approachability:
+def approachability(field: VectorField, x_P: ArrayLike, t: float = 0.0) -> Approachability:
     """Check Prop. 4 (eq. 50) for the field's ``G`` at the singular point ``x_P``.
 
     Sec. V covers time-invariant fields; for a moving curve this analyses the curve
@@ -345,7 +351,7 @@ def _dask_array():
     return da
 
 
-def _grid_axes(axes, n: int | None) -> list[np.ndarray]:
+def _grid_axes(axes: Iterable[ArrayLike], n: int | None) -> list[np.ndarray]:
     """The axes of a regular grid: ``n`` finite, strictly increasing 1-D arrays."""
     if isinstance(axes, np.ndarray) and axes.ndim != 2:
         raise ValueError(f"axes must be a sequence of 1-D arrays, one per coordinate, got an array of shape "
@@ -370,12 +376,14 @@ def _grid_axes(axes, n: int | None) -> list[np.ndarray]:
     return out
 
 
-def _grid_chunks(chunks, sizes) -> tuple[int, ...]:
+def _grid_chunks(chunks: int | Iterable[int] | None, sizes: Sequence[int]) -> tuple[int, ...]:
     d = len(sizes)
     if chunks is None:
         per = max(1, int(round(GRID_BLOCK_POINTS ** (1.0 / d))))
         return tuple(min(per, m) for m in sizes)
-    if isinstance(chunks, (int, np.integer)) and not isinstance(chunks, (bool, np.bool_)):
+    if isinstance(chunks, (bool, np.bool_)):
+        raise TypeError(f"chunks must be None, an integer or one integer per axis, got {type(chunks).__name__}")
+    if isinstance(chunks, (int, np.integer)):
         c = as_int(chunks, "chunks", minimum=1)
         return tuple(min(c, m) for m in sizes)
     try:
@@ -388,12 +396,12 @@ def _grid_chunks(chunks, sizes) -> tuple[int, ...]:
     return tuple(min(as_int(c, f"chunks[{k}]", minimum=1), m) for k, (c, m) in enumerate(zip(items, sizes)))
 
 
-def _grid_points(axs) -> np.ndarray:
+def _grid_points(axs: Sequence[np.ndarray]) -> np.ndarray:
     """The points of the grid of ``axs``, ``(*lengths, n)``, in ``meshgrid(..., indexing='ij')`` order."""
     return np.stack(np.meshgrid(*axs, indexing="ij"), axis=-1)
 
 
-def grid_resolution(axes) -> float:
+def grid_resolution(axes: Iterable[ArrayLike]) -> float:
     """The median distance from each point of the regular grid of ``axes`` to its nearest other point.
 
     The same number :func:`singular_points` infers from the grid's points (its default
@@ -473,7 +481,8 @@ def _blockwise(func, leading, axs, chunks, dtype, extra_axis):
                             concatenate=True)
 
 
-def field_on_grid(field, axes, t: float = 0.0, *, chunks=None):
+def field_on_grid(field: VectorField | Callable[[], VectorField], axes: Iterable[ArrayLike], t: float = 0.0, *,
+                  chunks: int | Iterable[int] | None = None) -> dask.array.Array:
     """The field ``Psi`` on the regular grid of ``axes``, as a dask array evaluated block by block.
 
     Element ``[i, j, ..., :]`` is ``Psi(x, t)`` (eq. 25) at ``x = (axes[0][i], axes[1][j], ...)``,
@@ -523,7 +532,9 @@ def field_on_grid(field, axes, t: float = 0.0, *, chunks=None):
     return _blockwise(_field_block, (field, t), axs, _grid_chunks(chunks, sizes), np.float64, f.curve.dim)
 
 
-def singular_points_chunked(curve, axes, t: float = 0.0, *, tolerance: float | None = None, chunks=None):
+def singular_points_chunked(curve: Curve | Callable[[], Curve], axes: Iterable[ArrayLike], t: float = 0.0, *,
+                            tolerance: float | None = None,
+                            chunks: int | Iterable[int] | None = None) -> dask.array.Array:
     """:func:`singular_points` on the regular grid of ``axes``, as a dask array of bool, block by block.
 
     The criterion is that of :func:`singular_points` (each block calls it), and the

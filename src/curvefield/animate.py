@@ -19,12 +19,18 @@ from __future__ import annotations
 
 import functools
 import pathlib
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._validate import as_int, as_nonnegative, as_positive
 from .field import VectorField
 from .sim.result import SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.animation import AbstractMovieWriter
+    from matplotlib.axes import Axes
 
 __all__ = ["animate", "plot_run", "frame_indices", "check_movie_path", "WriterUnavailableError", "MAX_FRAMES",
            "SUFFIXES"]
@@ -197,7 +203,7 @@ class _Scene:
         self.title.set_text(f"t = {t:.2f} s, D = {self.D[k]:.3g}{tube}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _data_width_line_class():
     from matplotlib.lines import Line2D
 
@@ -229,8 +235,8 @@ def _new_axes(fig, dim):
     return fig.add_subplot()
 
 
-def plot_run(result, field: VectorField, *, tube_radius: float | None = None, ax=None, k: int | None = None,
-             trail: int | None = None):
+def plot_run(result: SimulationResult, field: VectorField, *, tube_radius: float | None = None,
+             ax: Axes | None = None, k: int | None = None, trail: int | None = None) -> Axes:
     """Draw a run at its sample ``k`` (default the last): the curve then, its tube, the path so far.
 
     Parameters
@@ -273,7 +279,7 @@ def plot_run(result, field: VectorField, *, tube_radius: float | None = None, ax
     return ax
 
 
-def check_movie_path(path) -> pathlib.Path:
+def check_movie_path(path: str | pathlib.PurePath) -> pathlib.Path:
     """``path`` as a Path if :func:`animate` can write it here; else the error it would raise.
 
     Raises
@@ -306,17 +312,20 @@ def check_movie_path(path) -> pathlib.Path:
     return path
 
 
-def _writer(path: pathlib.Path, fps: float):
+def _writer(path: pathlib.Path, fps: float) -> AbstractMovieWriter:
     from matplotlib import animation
 
+    # matplotlib's stubs say fps: int, but both writers take any positive rate (1000/fps ms, -r fps);
+    # unused-ignore: without matplotlib installed mypy sees Any here and needs no ignore
     if path.suffix.lower() == ".gif":
-        return animation.PillowWriter(fps=fps)
-    return animation.FFMpegWriter(fps=fps)
+        return animation.PillowWriter(fps=fps)  # type: ignore[arg-type, unused-ignore]
+    return animation.FFMpegWriter(fps=fps)  # type: ignore[arg-type, unused-ignore]
 
 
-def animate(result, field: VectorField, path, *, fps: float = 20.0, tube_radius: float | None = None,
-            max_frames: int = 200, trail: int | None = None, figsize=(6.0, 5.0), dpi: int = 80,
-            progress=None) -> pathlib.Path:
+def animate(result: SimulationResult, field: VectorField, path: str | pathlib.PurePath, *, fps: float = 20.0,
+            tube_radius: float | None = None, max_frames: int = 200, trail: int | None = None,
+            figsize: Sequence[float] = (6.0, 5.0), dpi: int = 80,
+            progress: Callable[[int, int], object] | None = None) -> pathlib.Path:
     """Write an animation of a run: robot, moving curve, tube, trail.
 
     Parameters

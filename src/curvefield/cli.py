@@ -101,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--list", action="store_true", help="list the experiments and exit")
     rep.set_defaults(handler=_reproduce, parser=rep)
     ben = sub.add_parser("bench", help="the speed benchmark against the targets, the paper's algorithm and UAIBot",
-                         description=_BENCH_HELP, epilog=_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+                         description=_BENCH_HELP, epilog=_EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
     bench.add_arguments(ben)
     ben.set_defaults(handler=_bench, parser=ben)
     swp = sub.add_parser("sweep", help="a Monte Carlo study of Prop. 3 on Dask: every run against its tube",

@@ -17,12 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _compiled
 from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
 from .errors import AssumptionError, DegenerateCurveError
-from .gains import Gain, as_gain
+from .gains import Gain, GainLike, as_gain
 from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, project_numpy, refine
 
 __all__ = ["VectorField", "FieldSample"]
@@ -137,9 +138,9 @@ class VectorField:
     ((2, 3), [1.2, 1.2])
     """
 
-    def __init__(self, curve: Curve, v_r: float, gain, normalized: bool = True, reverse: bool = False, *,
+    def __init__(self, curve: Curve, v_r: float, gain: GainLike, normalized: bool = True, reverse: bool = False, *,
                  on_fast_curve: str = "raise", tie_tolerance: float = 1e-8, feedforward: str = "auto",
-                 time_step: float = 1e-4, max_candidates: int = 8):
+                 time_step: float = 1e-4, max_candidates: int = 8) -> None:
         if not isinstance(curve, Curve):
             raise TypeError(f"curve must be a Curve (ParametricCurve, SampledCurve, ...), got {type(curve).__name__}")
         self.curve = curve
@@ -158,7 +159,7 @@ class VectorField:
                 f"normalized={self.normalized}, reverse={self.reverse})")
 
     # ----- public API -----
-    def __call__(self, x, t: float = 0.0) -> np.ndarray:
+    def __call__(self, x: ArrayLike, t: float = 0.0) -> np.ndarray:
         """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
         X, t, shape = self._inputs(x, t)
         psi = _compiled.psi(self, X, t)  # the lean compiled path (None: unsupported, or it must raise)
@@ -166,7 +167,7 @@ class VectorField:
             psi = self._sample(X, t, None)["psi"]
         return np.array(psi).reshape(shape + (self.curve.dim,))
 
-    def evaluate(self, x, t: float = 0.0, prev=None) -> FieldSample:
+    def evaluate(self, x: ArrayLike, t: float = 0.0, prev: ArrayLike | None = None) -> FieldSample:
         """The field and all its parts at ``x (..., n)``.
 
         Parameters
@@ -192,7 +193,7 @@ class VectorField:
         out = self._sample(X, t, P)
         return FieldSample(**{k: v.reshape(shape + v.shape[1:]) for k, v in out.items()})
 
-    def jacobian(self, x, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    def jacobian(self, x: ArrayLike, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """``dPsi/dx`` of shape ``(..., n, n)`` and ``dPsi/dt`` of shape ``(..., n)``.
 
         ``dPsi/dx`` is analytic: it differentiates the optimality condition (eq. 12),
@@ -243,7 +244,8 @@ class VectorField:
             return fast
         return self._sample_numpy(X, t, prev)
 
-    def _sample_numpy(self, X, t, prev, numpy_only: bool = False):
+    def _sample_numpy(self, X: np.ndarray, t: float, prev: np.ndarray | None,
+                      numpy_only: bool = False) -> dict[str, np.ndarray]:
         """The numpy kernel of :meth:`evaluate` (``numpy_only``: also a numpy projection,
         the reference of the compiled path)."""
         if numpy_only:

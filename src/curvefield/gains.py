@@ -18,10 +18,11 @@ True
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_finite_array, as_positive
 
@@ -37,23 +38,23 @@ class Gain(ABC):
     """
 
     @abstractmethod
-    def G(self, D):
+    def G(self, D: ArrayLike) -> np.ndarray:
         """The gain ``G(D)`` in ``[0, 1]``."""
 
     @abstractmethod
-    def dG(self, D):
+    def dG(self, D: ArrayLike) -> np.ndarray:
         """The derivative ``dG/dD`` (used by :meth:`VectorField.jacobian`)."""
 
     @abstractmethod
-    def inverse(self, y):
+    def inverse(self, y: ArrayLike) -> np.ndarray:
         """``G^-1(y)`` for ``0 <= y < sup G``; raises ValueError outside that range."""
 
-    def H(self, D):
+    def H(self, D: ArrayLike) -> np.ndarray:
         """``H(D) = sqrt(1 - G(D)^2)`` (Def. 6), computed as ``sqrt((1-G)(1+G))``."""
         g = np.asarray(self.G(D), dtype=np.float64)
         return np.sqrt(np.clip((1.0 - g) * (1.0 + g), 0.0, 1.0))
 
-    def dH(self, D):
+    def dH(self, D: ArrayLike) -> np.ndarray:
         """``dH/dD = -G G' / H`` (zero where ``H = 0``)."""
         g = np.asarray(self.G(D), dtype=np.float64)
         h = self.H(D)
@@ -62,7 +63,7 @@ class Gain(ABC):
             out = np.where(h > 0.0, -g * dg / np.where(h > 0.0, h, 1.0), 0.0)
         return out
 
-    def _check_inverse_argument(self, y) -> np.ndarray:
+    def _check_inverse_argument(self, y: ArrayLike) -> np.ndarray:
         a = as_finite_array(y, "y")
         if np.any(a < 0.0) or np.any(a >= 1.0):
             raise ValueError(f"y must lie in [0, 1) for the inverse of a G-type gain, got {a}")
@@ -83,13 +84,13 @@ class ArctanGain(Gain):
 
     kf: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "kf", as_positive(self.kf, "kf"))
 
-    def G(self, D):
+    def G(self, D: ArrayLike) -> np.ndarray:
         return (2.0 / np.pi) * np.arctan(self.kf * np.asarray(D, dtype=np.float64))
 
-    def H(self, D):
+    def H(self, D: ArrayLike) -> np.ndarray:
         # 1 - G = (2/pi) atan(1/(kf D)) keeps H accurate when G is close to 1.
         kd = self.kf * np.asarray(D, dtype=np.float64)
         g = (2.0 / np.pi) * np.arctan(kd)
@@ -97,11 +98,11 @@ class ArctanGain(Gain):
             one_minus_g = (2.0 / np.pi) * np.arctan2(1.0, kd)
         return np.sqrt(one_minus_g * (1.0 + g))
 
-    def dG(self, D):
+    def dG(self, D: ArrayLike) -> np.ndarray:
         kd = self.kf * np.asarray(D, dtype=np.float64)
         return (2.0 / np.pi) * self.kf / (1.0 + kd * kd)
 
-    def inverse(self, y):
+    def inverse(self, y: ArrayLike) -> np.ndarray:
         a = self._check_inverse_argument(y)
         return np.tan(0.5 * np.pi * a) / self.kf
 
@@ -118,22 +119,22 @@ class RationalGain(Gain):
 
     kf: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "kf", as_positive(self.kf, "kf"))
 
-    def G(self, D):
+    def G(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
         return d / np.hypot(d, self.kf)
 
-    def H(self, D):
+    def H(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
         return self.kf / np.hypot(d, self.kf)
 
-    def dG(self, D):
+    def dG(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
         return self.kf**2 / np.hypot(d, self.kf) ** 3
 
-    def inverse(self, y):
+    def inverse(self, y: ArrayLike) -> np.ndarray:
         a = self._check_inverse_argument(y)
         return a * self.kf / np.sqrt((1.0 - a) * (1.0 + a))
 
@@ -171,7 +172,7 @@ class CustomGain(Gain):
     derivative: Callable | None = field(default=None, repr=False)
     name: str = "custom"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not callable(self.function):
             raise TypeError(f"function must be callable, got {type(self.function).__name__}")
         try:
@@ -205,7 +206,7 @@ class CustomGain(Gain):
                 f"G({_CHECK_GRID[k]:.3g}) = {g[k]:.6g} >= G({_CHECK_GRID[k + 1]:.3g}) = {g[k + 1]:.6g}"
             )
 
-    def G(self, D):
+    def G(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
         g = np.asarray(self.function(d), dtype=np.float64)
         if g.shape != d.shape or not np.all((g >= 0.0) & (g <= 1.0)):
@@ -216,7 +217,7 @@ class CustomGain(Gain):
             )
         return g
 
-    def dG(self, D):
+    def dG(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
         if self.derivative is not None:
             return np.asarray(self.derivative(d), dtype=np.float64).reshape(d.shape)
@@ -224,7 +225,7 @@ class CustomGain(Gain):
         lo = np.maximum(d - h, 0.0)
         return (self.G(d + h) - self.G(lo)) / (d + h - lo)
 
-    def inverse(self, y):
+    def inverse(self, y: ArrayLike) -> np.ndarray:
         a = self._check_inverse_argument(y)
         if self.inverse_function is not None:
             return np.asarray(self.inverse_function(a), dtype=np.float64).reshape(a.shape)
@@ -252,7 +253,11 @@ class CustomGain(Gain):
         return 0.5 * (lo + hi)
 
 
-def as_gain(gain) -> Gain:
+#: What a gain argument accepts: a :class:`Gain` or a plain vectorized ``G(D)``.
+GainLike = Gain | Callable[[np.ndarray], ArrayLike]
+
+
+def as_gain(gain: GainLike) -> Gain:
     """Accept a :class:`Gain` or a plain callable ``G(D)`` (wrapped in :class:`CustomGain`)."""
     if isinstance(gain, Gain):
         return gain

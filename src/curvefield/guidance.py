@@ -8,7 +8,8 @@ rule 3: it lives in an object the caller owns, one per robot):
   Def. 2): "a natural choice is the closest to the last vector that has been sent to
   the robot to follow" (Sec. III, item 3), passed as ``prev`` to
   :meth:`VectorField.evaluate`;
-- the last ``s*`` (eq. 1), the seed of a warm-started closest-point search;
+- the last ``s*`` (eq. 1), for the caller's logs (the closest point itself is always
+  solved globally: a warm start would save little, see ``benchmarks/README.md``);
 - the last time, so that a clock running backwards is caught.
 
 Examples
@@ -30,6 +31,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_points, as_time
 from .field import FieldSample, VectorField
@@ -87,7 +89,7 @@ class Guidance:
     (True, True)
     """
 
-    def __init__(self, field: VectorField):
+    def __init__(self, field: VectorField) -> None:
         if not isinstance(field, VectorField):
             raise TypeError(f"field must be a VectorField, got {type(field).__name__}")
         self.field = field
@@ -98,7 +100,7 @@ class Guidance:
         return f"Guidance({self.field!r}, t={self._t!r}, s={self._s!r})"
 
     # ----- state -----
-    def _reset(self):
+    def _reset(self) -> None:
         self._prev: np.ndarray | None = None
         self._s: float | None = None
         self._t: float | None = None
@@ -130,7 +132,7 @@ class Guidance:
         return self._t
 
     # ----- the command -----
-    def command(self, position, t: float) -> np.ndarray:
+    def command(self, position: ArrayLike, t: float) -> np.ndarray:
         """The velocity command ``Psi(position, t)`` (eq. 25), shape ``(n,)``, norm ``v_r``.
 
         Parameters
@@ -172,6 +174,5 @@ class Guidance:
             return self._prev.copy()
 
     def _sample(self, x: np.ndarray, t: float) -> FieldSample:
-        # The one place that calls the field: when VectorField.evaluate takes a warm
-        # start, self._s is its seed (the closest point moves little between ticks).
+        # The one place that calls the field; the last command breaks ties (Sec. III, item 3)
         return self.field.evaluate(x, t, prev=self._prev)

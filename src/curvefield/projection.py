@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _compiled
 from ._validate import as_int, as_nonnegative, as_points, as_time
@@ -83,7 +84,7 @@ class Projection:
     continuum: np.ndarray
 
 
-def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-8,
+def closest_point(curve: Curve, x: ArrayLike, t: float = 0.0, *, tie_tolerance: float = 1e-8,
                   max_candidates: int = 8) -> Projection:
     """Global closest point on ``curve`` of each point of ``x`` at time ``t`` (Def. 1).
 
@@ -127,7 +128,7 @@ def closest_point(curve: Curve, x, t: float = 0.0, *, tie_tolerance: float = 1e-
 # Kernels: X (N, n) float64, t float. No validation.
 # --------------------------------------------------------------------------------------
 
-def _coarse_geometry(curve: Curve, t: float):
+def _coarse_geometry(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Coarse samples, their spacing, and the scale used by tolerances.
 
     Memoized on static curves (a pure cache: the value never changes), and for the
@@ -149,7 +150,7 @@ def _coarse_geometry(curve: Curve, t: float):
     return memo
 
 
-def _measure_coarse(curve: Curve, t: float):
+def _measure_coarse(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
     grid, pts = curve._coarse(t)
     if curve.closed:
         steps = curve.difference(np.roll(pts, -1, axis=0), pts)
@@ -172,7 +173,8 @@ def _squared_distances(curve: Curve, X: np.ndarray, pts: np.ndarray) -> np.ndarr
     return np.einsum("ikj,ikj->ik", diff, diff)
 
 
-def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int, flat_tol: float):
+def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int,
+                flat_tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Coarse stage: candidate sample indices ``(N, K)``, their validity, the smallest and
     largest sampled distances, and whether three or more samples are within ``flat_tol``
     of the smallest (a continuum of closest points: an arc centred on x)."""

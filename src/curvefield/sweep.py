@@ -46,16 +46,23 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import pathlib
 import sys
 import time
 import uuid
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
 from .sweep_spec import SweepSpec, SweepSpecError, build_curve, load_spec, parse_spec
+
+if TYPE_CHECKING:
+    import distributed
+    import pandas
+    from matplotlib.axes import Axes
 
 __all__ = ["run_sweep", "run_sweep_local", "run_task", "SweepResult", "COLUMNS", "ROW_STATUSES", "SweepSpec",
            "SweepSpecError", "load_spec", "parse_spec", "add_arguments", "run_from_args", "HELP", "EXAMPLES",
@@ -100,7 +107,7 @@ def _gain(name: str, kf: float):
 
 
 def _row_base(task: dict, j: int) -> dict:
-    row = {c: None for c in _NAMES}
+    row: dict[str, Any] = {c: None for c in _NAMES}
     row.update(run=task["runs"][j], task=task["task"], curve=task["label"], curve_spec=task["curve_spec"],
                dim=task["dim"], gain=task["gain"], kf=task["kf"], v_r=task["v_r"], delta_u=task["delta_u"],
                disturbance=task["model"], fraction=task["fraction"],
@@ -175,6 +182,8 @@ def run_task(task: dict) -> list[dict]:
                                       disturbance=model, seed=np.random.SeedSequence([task["seed"],
                                                                                       task["realization"]]),
                                       t0=t0, delta_u=du, v_m=v_m)
+        if not isinstance(results, tuple):  # points of shape (B, n) give a tuple; one point gives one result
+            results = (results,)
         for row, res in zip(rows, results):
             used = max(v_m, float(res.v_m))  # the largest |Psi_T| seen, if sampling v_m missed it
             try:
@@ -272,7 +281,7 @@ class SweepResult:
         """The rows with a maximum distance after entering the tube (the invariance check)."""
         return [r for r in self.rows if r["max_distance_after_entry"] is not None and r["tube_radius"] is not None]
 
-    def to_frame(self):
+    def to_frame(self) -> pandas.DataFrame:
         """The table as a pandas DataFrame (``pip install pandas``)."""
         try:
             import pandas as pd
@@ -281,7 +290,7 @@ class SweepResult:
                 from None
         return pd.DataFrame(list(self.rows), columns=list(self.columns))
 
-    def to_csv(self, path) -> pathlib.Path:
+    def to_csv(self, path: str | os.PathLike[str]) -> pathlib.Path:
         """Write the table as CSV (floats exactly, as ``repr``; empty cells for None)."""
         path = pathlib.Path(path)
         with path.open("w", newline="", encoding="utf-8") as fh:
@@ -292,7 +301,7 @@ class SweepResult:
         return path
 
     @classmethod
-    def read_csv(cls, path) -> "SweepResult":
+    def read_csv(cls, path: str | os.PathLike[str]) -> SweepResult:
         """Read a table written by :meth:`to_csv` (the rows only)."""
         path = pathlib.Path(path)
         with path.open(newline="", encoding="utf-8") as fh:
@@ -307,7 +316,7 @@ class SweepResult:
                 rows.append({c: _parse(v, _TYPES[c], c) for c, v in zip(_NAMES, cells)})
         return cls(tuple(rows))
 
-    def to_parquet(self, path) -> pathlib.Path:
+    def to_parquet(self, path: str | os.PathLike[str]) -> pathlib.Path:
         """Write the table as Parquet (needs pyarrow: ``pip install pyarrow``)."""
         try:
             import pyarrow as pa
@@ -320,7 +329,7 @@ class SweepResult:
         pq.write_table(pa.Table.from_pylist(list(self.rows), schema=schema), path)
         return path
 
-    def plot(self, ax=None):
+    def plot(self, ax: Axes | None = None) -> Axes:
         """Empirical max distance against the predicted tube radius, one point per run,
         and the diagonal: Prop. 3 puts every point below it. Returns the axes.
 
@@ -368,12 +377,13 @@ class SweepResult:
             ax.legend(fontsize=7, loc="upper left")
         return ax
 
-    def save_plot(self, path, dpi: int = 110) -> pathlib.Path:
+    def save_plot(self, path: str | os.PathLike[str], dpi: int = 110) -> pathlib.Path:
         """Write :meth:`plot` as a PNG file."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
 
-        ax = self.plot()
-        fig = ax.figure
+        fig = Figure(figsize=(6.5, 6.0))  # the figure plot() makes, held here as a Figure
+        self.plot(fig.add_subplot())
         FigureCanvasAgg(fig)
         fig.tight_layout()
         path = pathlib.Path(path)
@@ -411,7 +421,7 @@ class SweepResult:
                      else f"Prop. 3 VIOLATED on {self.count('violated')} run(s)")
         return "\n".join(lines)
 
-    def write(self, out_dir) -> dict:
+    def write(self, out_dir: str | os.PathLike[str]) -> dict[str, pathlib.Path]:
         """Write ``sweep.csv``, ``sweep.parquet`` (when pyarrow is installed), ``sweep.png``
         (when matplotlib is) and ``summary.txt`` into ``out_dir``; the paths written, by kind."""
         out = pathlib.Path(out_dir)
@@ -450,8 +460,9 @@ def _failed_rows(task: dict, message: str) -> list[dict]:
     return rows
 
 
-def run_sweep(spec, *, client=None, scheduler: str | None = None, n_workers: int = DEFAULT_WORKERS,
-              quick: bool = False, progress: Callable | None = None) -> SweepResult:
+def run_sweep(spec: str | os.PathLike[str] | Mapping | SweepSpec, *, client: distributed.Client | None = None,
+              scheduler: str | None = None, n_workers: int = DEFAULT_WORKERS,
+              quick: bool = False, progress: Callable[[int, int], object] | None = None) -> SweepResult:
     """Run a study on Dask and return its table.
 
     Parameters
@@ -534,7 +545,7 @@ def _run(study: SweepSpec, client, distributed, start: float, progress, done=Non
                        scheduler=str(info.get("address", "")), workers=len(info.get("workers", {})))
 
 
-def run_sweep_local(spec, *, quick: bool = False) -> SweepResult:
+def run_sweep_local(spec: str | os.PathLike[str] | Mapping | SweepSpec, *, quick: bool = False) -> SweepResult:
     """Run a study in this process, task after task, without Dask (small studies, doctests).
 
     The same tasks as :func:`run_sweep`, so the same table.
@@ -606,7 +617,7 @@ class _Progress:
             print(f"sweep: {done}/{total} tasks", file=self.stream, flush=True)
 
 
-def run_from_args(args, stream=None, errors=None) -> int:
+def run_from_args(args: argparse.Namespace, stream: TextIO | None = None, errors: TextIO | None = None) -> int:
     """Run ``curvefield sweep`` with parsed ``args``; the exit status (0, 1, or 2 for a bad spec)."""
     stream = sys.stdout if stream is None else stream
     errors = sys.stderr if errors is None else errors

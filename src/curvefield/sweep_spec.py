@@ -69,10 +69,14 @@ import math
 import numbers
 import os
 import pathlib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .curves.base import Curve
 
 __all__ = ["SweepSpec", "CurveSpec", "SweepSpecError", "load_spec", "parse_spec", "build_curve",
            "TOP_KEYS", "CURVE_KEYS", "GAINS", "MODELS", "LIBRARY_CURVES", "MAX_RUNS"]
@@ -200,7 +204,7 @@ class CurveSpec:
         return json.dumps({"name": self.name, "params": dict(self.params)}, sort_keys=True)
 
 
-def build_curve(name: str | None, file: str | None, params=()):
+def build_curve(name: str | None, file: str | None, params: Iterable[tuple[str, Any]] = ()) -> Curve:
     """The curve of a study entry: ``library.NAME(**params)`` or ``load_curve(file)``.
 
     Called inside every task (a curve holds closures and locks that do not pickle, so
@@ -215,6 +219,8 @@ def build_curve(name: str | None, file: str | None, params=()):
                 "installation of curvefield does not provide; use a library curve (name: ...) instead"
             ) from None
         return load_curve(file)
+    if name is None:
+        raise TypeError("build_curve needs the name of a library curve or a curve file, got neither")
     from .curves import library
 
     return getattr(library, name)(**dict(params))
@@ -319,7 +325,8 @@ class SweepSpec:
     def tasks(self) -> list[dict]:
         """The tasks, each a plain (picklable) dict: the recipe of its curve and field,
         its robots' initial points and the indices of its rows."""
-        out, run = [], 0
+        out: list[dict] = []
+        run = 0
         draws = [(m, f, r) for m, f in self.disturbances for r in self._realizations(m)]
         for c, gain, kf, v_r, du, (model, fraction, r) in itertools.product(self.curves, self.gains, self.kf,
                                                                             self.v_r, self.delta_u, draws):
@@ -349,7 +356,7 @@ def _disturbance(entry, key: str) -> tuple[str, float]:
     return model, fraction
 
 
-def parse_spec(spec: Mapping, base_dir=None, *, quick: bool = False) -> SweepSpec:
+def parse_spec(spec: Mapping, base_dir: str | os.PathLike[str] | None = None, *, quick: bool = False) -> SweepSpec:
     """Validate a study given as a mapping (the content of a YAML or TOML file).
 
     Parameters
@@ -472,7 +479,7 @@ def _read(path: pathlib.Path) -> Mapping:
     return data
 
 
-def load_spec(spec, *, quick: bool = False) -> SweepSpec:
+def load_spec(spec: str | os.PathLike[str] | Mapping | SweepSpec, *, quick: bool = False) -> SweepSpec:
     """A :class:`SweepSpec` from a path (``.yaml``, ``.yml``, ``.toml``), a mapping or a SweepSpec.
 
     Raises

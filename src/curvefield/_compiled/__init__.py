@@ -51,7 +51,7 @@ __all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "coarse_candi
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def available() -> bool:
     """True when numba can be imported and compiling is not switched off.
 
@@ -60,7 +60,7 @@ def available() -> bool:
     call imports numba (~0.2 s).
     """
     try:
-        import numba  # noqa: F401
+        import numba
     except Exception:  # any failure to import means: use numpy
         return False
     return not bool(numba.config.DISABLE_JIT) and os.environ.get("CURVEFIELD_NO_COMPILED", "") == ""

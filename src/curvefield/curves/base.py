@@ -13,13 +13,17 @@ from __future__ import annotations
 import threading
 from abc import ABC, abstractmethod
 from collections import OrderedDict
-from typing import Callable
+from collections.abc import Callable, Iterable
+from typing import Generic, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_finite_array, as_time
 
 __all__ = ["Curve", "wrap_difference", "TimeCache"]
+
+_T = TypeVar("_T")
 
 # Finite-difference steps, relative to the parameter range (s) or to max(1, |t|) (t):
 # cbrt(eps) balances truncation and rounding for first central differences (error
@@ -29,7 +33,7 @@ FD_STEP_FIRST = np.finfo(float).eps ** (1.0 / 3.0)
 FD_STEP_SECOND = np.finfo(float).eps ** 0.25
 
 
-def wrap_difference(diff: np.ndarray, periods) -> np.ndarray:
+def wrap_difference(diff: np.ndarray, periods: Iterable[float | None] | None) -> np.ndarray:
     """Map differences to the nearest replica on a torus (eqs. 60, 62, 63).
 
     Each coordinate ``i`` with a period ``T_i`` is replaced by ``diff_i - T_i k*``, the
@@ -45,20 +49,20 @@ def wrap_difference(diff: np.ndarray, periods) -> np.ndarray:
     return out
 
 
-class TimeCache:
+class TimeCache(Generic[_T]):
     """A small, thread-safe memo of what a moving curve builds at a time ``t``.
 
     A pure cache (values never change for a given ``t``) that holds no reference to
     its owner, so a discarded curve is freed by reference counting alone.
     """
 
-    def __init__(self, build: Callable[[float], object], size: int = 16):
+    def __init__(self, build: Callable[[float], _T], size: int = 16) -> None:
         self._build = build
         self._size = size
-        self._items: OrderedDict = OrderedDict()
+        self._items: OrderedDict[float, _T] = OrderedDict()
         self._lock = threading.Lock()
 
-    def __call__(self, t: float):
+    def __call__(self, t: float) -> _T:
         key = float(t)
         with self._lock:
             if key in self._items:
@@ -92,7 +96,7 @@ class Curve(ABC):
     dim: int
     s_range: tuple[float, float]
     closed: bool
-    periods: tuple | None
+    periods: tuple[float | None, ...] | None
     is_static: bool
 
     # ----- internal kernels (s: 1-D float64, t: float; no input validation) -----
@@ -148,29 +152,29 @@ class Curve(ABC):
         return wrap_difference(x - points, self.periods)
 
     # ----- public, validated API -----
-    def _as_s(self, s) -> tuple[np.ndarray, tuple]:
+    def _as_s(self, s: ArrayLike) -> tuple[np.ndarray, tuple[int, ...]]:
         a = as_finite_array(s, "s")
         return a.reshape(-1), a.shape
 
-    def evaluate(self, s, t: float = 0.0) -> np.ndarray:
+    def evaluate(self, s: ArrayLike, t: float = 0.0) -> np.ndarray:
         """Points ``r(s, t)``: ``s`` of any shape gives ``s.shape + (n,)``."""
         flat, shape = self._as_s(s)
         t = as_time(t)
         return self._r(flat, t).reshape(shape + (self.dim,))
 
-    def derivative(self, s, t: float = 0.0) -> np.ndarray:
+    def derivative(self, s: ArrayLike, t: float = 0.0) -> np.ndarray:
         """``dr/ds`` (eq. 5, not normalized): ``s.shape + (n,)``."""
         flat, shape = self._as_s(s)
         t = as_time(t)
         return self._dr_ds(flat, t).reshape(shape + (self.dim,))
 
-    def second_derivative(self, s, t: float = 0.0) -> np.ndarray:
+    def second_derivative(self, s: ArrayLike, t: float = 0.0) -> np.ndarray:
         """``d2r/ds2``: ``s.shape + (n,)``."""
         flat, shape = self._as_s(s)
         t = as_time(t)
         return self._r_ds_dss(flat, t)[2].reshape(shape + (self.dim,))
 
-    def time_derivative(self, s, t: float = 0.0) -> np.ndarray:
+    def time_derivative(self, s: ArrayLike, t: float = 0.0) -> np.ndarray:
         """``dr/dt`` at fixed ``s``: ``s.shape + (n,)``.
 
         Raises
@@ -189,7 +193,7 @@ class Curve(ABC):
         t = as_time(t)
         return self._r_dt(flat, t).reshape(shape + (self.dim,))
 
-    def unit_tangent(self, s, t: float = 0.0) -> np.ndarray:
+    def unit_tangent(self, s: ArrayLike, t: float = 0.0) -> np.ndarray:
         """The normalized tangent ``T = r' / |r'|`` (Def. 3): ``s.shape + (n,)``."""
         d = self.derivative(s, t)
         return d / np.linalg.norm(d, axis=-1, keepdims=True)

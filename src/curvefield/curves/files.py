@@ -51,10 +51,13 @@ import math
 import numbers
 import os
 import re
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from .base import Curve
 from .formula import FormulaCurve, FormulaError, build, parse
 from .sampled import SampledCurve
 
@@ -75,6 +78,10 @@ _KEYS = {
 }
 _NO_PERIOD = ("none",)
 
+_Path = str | os.PathLike[str]
+# Where each formula of a file is: key -> dict(line=..., path=...), for error messages.
+_Where = dict[str, dict[str, Any]]
+
 
 class CurveFileError(ValueError):
     """A curve file that cannot be read, or that does not follow the schema.
@@ -89,7 +96,7 @@ class CurveFileError(ValueError):
     reason : str
     """
 
-    def __init__(self, reason, *, path, line=None, key=None):
+    def __init__(self, reason: str, *, path: _Path, line: int | None = None, key: str | None = None) -> None:
         self.reason, self.path, self.line, self.key = reason, str(path), line, key
         where = self.path if line is None else f"{self.path}, line {line}"
         what = f"{key}: " if key is not None else ""
@@ -101,7 +108,7 @@ class _Item:
 
     __slots__ = ("value", "line")
 
-    def __init__(self, value, line):
+    def __init__(self, value: Any, line: int) -> None:
         self.value, self.line = value, line
 
     def __repr__(self) -> str:  # messages show the value as written
@@ -120,7 +127,7 @@ def _yaml_module():
     return yaml
 
 
-def _read_yaml(text: str, path) -> _Item:
+def _read_yaml(text: str, path: _Path) -> _Item:
     yaml = _yaml_module()
     loader = yaml.SafeLoader(text)
     try:
@@ -142,11 +149,12 @@ def _read_yaml(text: str, path) -> _Item:
 class _Count:
     """Values read so far, and those read again through an alias."""
 
-    def __init__(self):
-        self.values, self.repeats, self.seen = 0, 0, set()
+    def __init__(self) -> None:
+        self.values, self.repeats = 0, 0
+        self.seen: set[int] = set()
 
 
-def _yaml_item(node, loader, path, depth, count) -> _Item:
+def _yaml_item(node: Any, loader: Any, path: _Path, depth: int, count: _Count) -> _Item:
     yaml = _yaml_module()
     line = node.start_mark.line + 1
     count.values += 1
@@ -159,7 +167,7 @@ def _yaml_item(node, loader, path, depth, count) -> _Item:
     if not isinstance(node, yaml.ScalarNode) and node.tag not in _YAML_COLLECTIONS:
         raise CurveFileError(f"cannot read this value: the tag {node.tag!r} is not allowed", path=path, line=line)
     if isinstance(node, yaml.MappingNode):
-        out = {}
+        out: dict[str, _Item] = {}
         for key_node, value_node in node.value:
             if not isinstance(key_node, yaml.ScalarNode):
                 raise CurveFileError("a key must be text", path=path, line=key_node.start_mark.line + 1)
@@ -180,7 +188,7 @@ def _yaml_item(node, loader, path, depth, count) -> _Item:
 _YAML_COLLECTIONS = ("tag:yaml.org,2002:map", "tag:yaml.org,2002:seq")
 
 
-def _yaml_scalar(node, loader, path):
+def _yaml_scalar(node: Any, loader: Any, path: _Path) -> Any:
     yaml = _yaml_module()
     try:
         return loader.construct_object(node, deep=True)
@@ -205,14 +213,14 @@ _TOML_ASSIGN = re.compile(rf"\s*({_TOML_KEY}(?:\s*\.\s*{_TOML_KEY})*)\s*=")
 _TOML_TABLE = re.compile(rf"\s*\[\s*({_TOML_KEY}(?:\s*\.\s*{_TOML_KEY})*)\s*\]")
 
 
-def _toml_path(dotted: str) -> tuple:
+def _toml_path(dotted: str) -> tuple[str, ...]:
     return tuple(k.strip().strip("\"'") for k in re.findall(_TOML_KEY, dotted))
 
 
-def _toml_lines(text: str) -> dict:
+def _toml_lines(text: str) -> dict[tuple[str, ...], int]:
     """Line of each key path: ``('r', 'x') -> 7``, found in the text (tomllib gives none)."""
-    lines = {}
-    table = ()
+    lines: dict[tuple[str, ...], int] = {}
+    table: tuple[str, ...] = ()
     for number, raw in enumerate(text.splitlines(), start=1):
         m = _TOML_TABLE.match(raw)
         if m and not raw.lstrip().startswith("[["):
@@ -230,7 +238,7 @@ def _toml_lines(text: str) -> dict:
     return lines
 
 
-def _read_toml(text: str, path) -> _Item:
+def _read_toml(text: str, path: _Path) -> _Item:
     tomllib = _toml_module()
     try:
         data = tomllib.loads(text)
@@ -240,7 +248,7 @@ def _read_toml(text: str, path) -> _Item:
         raise CurveFileError(f"not valid TOML: {exc}", path=path, line=line) from None
     lines = _toml_lines(text)
 
-    def item(value, key, line):
+    def item(value: Any, key: tuple[str, ...], line: int) -> _Item:
         line = lines.get(key, line)
         if isinstance(value, dict):
             return _Item({k: item(v, key + (k,), line) for k, v in value.items()}, line)
@@ -258,62 +266,62 @@ def _read_toml(text: str, path) -> _Item:
 class _Doc:
     """Typed access to a file's top-level mapping, with errors that name key and line."""
 
-    def __init__(self, top: _Item, path):
+    def __init__(self, top: _Item, path: _Path) -> None:
         self.path = path
         if not isinstance(top.value, dict):
             raise CurveFileError("the file must hold a mapping of keys (version, type, ...)", path=path, line=top.line)
         self.items = top.value
         self.line = top.line
 
-    def error(self, reason, key=None, item=None):
+    def error(self, reason: str, key: str | None = None, item: _Item | None = None) -> CurveFileError:
         line = item.line if item is not None else (self.items[key].line if key in self.items else None)
         return CurveFileError(reason, path=self.path, line=line, key=key)
 
-    def check_keys(self, allowed, kind):
+    def check_keys(self, allowed: Sequence[str], kind: str) -> None:
         for key, it in self.items.items():
             if key not in allowed:
                 raise CurveFileError(f"unknown key for a curve of type {kind!r}; the keys are "
                                      + ", ".join(allowed), path=self.path, line=it.line, key=key)
 
-    def get(self, key, default=None):
+    def get(self, key: str, default: Any = None) -> Any:
         it = self.items.get(key)
         return default if it is None else it.value
 
-    def required(self, key):
+    def required(self, key: str) -> _Item:
         if key not in self.items:
             raise CurveFileError(f"the key {key!r} is required", path=self.path, line=self.line)
         return self.items[key]
 
-    def boolean(self, key, default):
+    def boolean(self, key: str, default: bool) -> bool:
         value = self.get(key, default)
         if not isinstance(value, bool):
             raise self.error(f"must be true or false, got {value!r}", key)
         return value
 
-    def integer(self, key, default, minimum):
+    def integer(self, key: str, default: int, minimum: int) -> int:
         value = self.get(key, default)
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
             raise self.error(f"must be an integer >= {minimum}, got {value!r}", key)
         return int(value)
 
 
-def _number_or_text(it: _Item, doc: _Doc, key: str):
+def _number_or_text(it: _Item, doc: _Doc, key: str) -> float | str:
     v = it.value
     if isinstance(v, bool) or not isinstance(v, (numbers.Real, str)):
         raise CurveFileError(f"must be a number or a constant formula, got {v!r}", path=doc.path, line=it.line,
                              key=key)
     if isinstance(v, numbers.Real) and not math.isfinite(v):
         raise CurveFileError(f"must be finite, got {v!r}", path=doc.path, line=it.line, key=key)
-    return v
+    return v if isinstance(v, str) else float(v)  # every number of a curve is read as a float
 
 
-def _periods(doc: _Doc, where: dict):
+def _periods(doc: _Doc, where: _Where) -> list[float | str | None] | None:
     it = doc.items.get("periods")
     if it is None or it.value is None:
         return None
     if not isinstance(it.value, list):
         raise doc.error("must be a list with one period (or null / false / \"none\") per coordinate", "periods")
-    out = []
+    out: list[float | str | None] = []
     for i, p in enumerate(it.value):
         key = f"periods[{i}]"
         if p.value is None or p.value is False or (isinstance(p.value, str) and p.value.strip().lower() in _NO_PERIOD):
@@ -324,25 +332,28 @@ def _periods(doc: _Doc, where: dict):
     return out
 
 
-def _formula_curve(doc: _Doc):
-    where = {}
+def _formula_curve(doc: _Doc) -> FormulaCurve:
+    where: _Where = {}
     r = doc.required("r")
+    coords: dict[str, str] | list[str]
     if isinstance(r.value, dict):
-        coords = {}
+        named: dict[str, str] = {}
         for name, it in r.value.items():
-            coords[name] = _formula_text(it, doc, f"r.{name}")
+            named[name] = _formula_text(it, doc, f"r.{name}")
             where[name] = dict(line=it.line, path=doc.path)
+        coords = named
     elif isinstance(r.value, list):
-        coords = []
+        listed: list[str] = []
         for i, it in enumerate(r.value):
-            coords.append(_formula_text(it, doc, f"r[{i}]"))
+            listed.append(_formula_text(it, doc, f"r[{i}]"))
             where[f"r[{i}]"] = dict(line=it.line, path=doc.path)
+        coords = listed
     else:
         raise doc.error("must be a mapping of coordinate names to formulas, or a list of formulas", "r")
     if len(coords) < 2:
         raise doc.error(f"must hold at least 2 formulas (a curve in R^n, n >= 2), got {len(coords)}", "r")
 
-    params = {}
+    params: dict[str, float] = {}
     p = doc.items.get("params")
     if p is not None:
         if not isinstance(p.value, dict):
@@ -356,20 +367,21 @@ def _formula_curve(doc: _Doc):
                     raise exc.located(line=it.line, path=doc.path) from None
             params[name] = v
 
-    s_range = (0.0, "2*pi")
+    s_range: Sequence[float | str] = (0.0, "2*pi")
     it = doc.items.get("s_range")
     if it is not None:
         if not isinstance(it.value, list) or len(it.value) != 2:
             raise doc.error("must be a list [s0, s1]", "s_range")
-        s_range = []
+        ends: list[float | str] = []
         for i, e in enumerate(it.value):
-            s_range.append(_number_or_text(e, doc, f"s_range[{i}]"))
+            ends.append(_number_or_text(e, doc, f"s_range[{i}]"))
             where[f"s_range[{i}]"] = dict(line=e.line, path=doc.path)
+        s_range = ends
     return build(coords, params=params, closed=doc.boolean("closed", True), s_range=s_range,
                  periods=_periods(doc, where), name=_name(doc), samples=doc.integer("samples", 1024, 8), where=where)
 
 
-def _sympy_value(expr):
+def _sympy_value(expr: Any) -> Any:
     import sympy
 
     return sympy.N(expr, 20)
@@ -384,11 +396,11 @@ def _formula_text(it: _Item, doc: _Doc, key: str) -> str:
     raise CurveFileError(f"must be a formula (text), got {v!r}", path=doc.path, line=it.line, key=key)
 
 
-def _waypoints_curve(doc: _Doc):
+def _waypoints_curve(doc: _Doc) -> SampledCurve:
     pts = doc.required("points")
     if not isinstance(pts.value, list) or not pts.value:
         raise doc.error("must be a list of points [x, y, ...]", "points")
-    rows = []
+    rows: list[list[float]] = []
     for i, row in enumerate(pts.value):
         if not isinstance(row.value, list):
             raise CurveFileError(f"must be a point [x, y, ...], got {row.value!r}", path=doc.path, line=row.line,
@@ -405,14 +417,15 @@ def _waypoints_curve(doc: _Doc):
                                  line=row.line, key=f"points[{i}]")
         rows.append(vals)
     _name(doc)
-    periods = _periods(doc, {})
-    if periods is not None:
-        periods = [None if p is None else _constant_value(p, doc, f"periods[{i}]") for i, p in enumerate(periods)]
+    written = _periods(doc, {})
+    periods = None
+    if written is not None:
+        periods = [None if p is None else _constant_value(p, doc, f"periods[{i}]") for i, p in enumerate(written)]
     return SampledCurve.from_waypoints(np.array(rows), closed=doc.boolean("closed", True), periods=periods,
                                        samples=doc.integer("samples", 1000, 8))
 
 
-def _constant_value(v, doc, key):
+def _constant_value(v: float | str, doc: _Doc, key: str) -> float:
     if isinstance(v, str):
         try:
             return float(_sympy_value(parse(v, coordinate=key, constant=True)))
@@ -421,14 +434,14 @@ def _constant_value(v, doc, key):
     return float(v)
 
 
-def _name(doc: _Doc):
+def _name(doc: _Doc) -> str | None:
     name = doc.get("name")
     if name is not None and not isinstance(name, str):
         raise doc.error(f"must be text, got {name!r}", "name")
     return name
 
 
-def _curve(top: _Item, path):
+def _curve(top: _Item, path: _Path) -> Curve:
     doc = _Doc(top, path)
     version = doc.required("version").value
     if isinstance(version, bool) or version != SCHEMA_VERSION:
@@ -451,7 +464,7 @@ def _curve(top: _Item, path):
         raise located from None
 
 
-def _format(path) -> str:
+def _format(path: _Path) -> str:
     suffix = Path(path).suffix.lower()
     fmt = SUFFIXES.get(suffix)
     if fmt is None:
@@ -459,7 +472,7 @@ def _format(path) -> str:
     return fmt
 
 
-def load_curve(path):
+def load_curve(path: str | os.PathLike[str]) -> Curve:
     """The curve described by a YAML or TOML curve file (schema in :mod:`curvefield.curves.files`).
 
     Parameters
@@ -511,9 +524,9 @@ def load_curve(path):
 # Writing
 # --------------------------------------------------------------------------------------
 
-def _document(curve) -> dict:
+def _document(curve: Curve) -> dict[str, Any]:
     if isinstance(curve, FormulaCurve):
-        doc = {"version": SCHEMA_VERSION, "type": "formula"}
+        doc: dict[str, Any] = {"version": SCHEMA_VERSION, "type": "formula"}
         if curve.name is not None:
             doc["name"] = curve.name
         if curve.params:
@@ -536,7 +549,7 @@ def _document(curve) -> dict:
     return doc
 
 
-def _toml_value(v) -> str:
+def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if v is None:
@@ -558,7 +571,7 @@ def _toml_key(k: str) -> str:
     return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k, ensure_ascii=False)
 
 
-def dump_curve(curve, path) -> None:
+def dump_curve(curve: Curve, path: str | os.PathLike[str]) -> None:
     """Write a curve as a curve file that :func:`load_curve` reads back into the same curve.
 
     Parameters

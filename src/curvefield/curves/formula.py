@@ -25,13 +25,18 @@ import ast
 import keyword
 import math
 import numbers
+import os
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validate import as_bool, as_int, as_time
 from .parametric import ParametricCurve
+
+if TYPE_CHECKING:
+    import sympy
 
 __all__ = ["FormulaError", "FormulaCurve", "from_formulas", "parse", "FUNCTIONS", "NAMES", "MAX_LENGTH",
            "MAX_NODES", "MAX_DEPTH"]
@@ -81,7 +86,9 @@ class FormulaError(ValueError):
         What is wrong, without the location.
     """
 
-    def __init__(self, reason, *, coordinate=None, text=None, column=None, term=None, line=None, path=None):
+    def __init__(self, reason: str, *, coordinate: str | None = None, text: str | None = None,
+                 column: int | None = None, term: str | None = None, line: int | None = None,
+                 path: str | os.PathLike[str] | None = None) -> None:
         self.reason, self.coordinate, self.text = reason, coordinate, text
         self.column, self.term, self.line, self.path = column, term, line, path
         super().__init__(self._message())
@@ -103,7 +110,8 @@ class FormulaError(ValueError):
             head += f"\n    {self.text}\n    {' ' * (self.column - 1)}^"
         return head
 
-    def located(self, *, line=None, path=None, coordinate=None) -> FormulaError:
+    def located(self, *, line: int | None = None, path: str | os.PathLike[str] | None = None,
+                coordinate: str | None = None) -> FormulaError:
         """The same error with a file location (and coordinate) filled in."""
         return FormulaError(self.reason, coordinate=coordinate if coordinate is not None else self.coordinate,
                             text=self.text, column=self.column, term=self.term,
@@ -136,7 +144,7 @@ def _exact(value):
 class _Reader:
     """Walks the syntax tree of one formula and builds its sympy expression."""
 
-    def __init__(self, text: str, names: Mapping, allow_st: bool, coordinate):
+    def __init__(self, text: str, names: Mapping[str, Any], allow_st: bool, coordinate: str | None) -> None:
         self.text, self.names, self.allow_st, self.coordinate = text, names, allow_st, coordinate
         self.nodes = 0
         self.sp = _sympy()
@@ -307,7 +315,7 @@ def _symbols():
     return sp.Symbol("s"), sp.Symbol("t")
 
 
-def _names(params: Mapping):
+def _names(params: Mapping[str, float]) -> dict[str, Any]:
     sp = _sympy()
     s, t = _symbols()
     names = {"s": s, "t": t, "pi": sp.pi, "e": sp.E}
@@ -316,7 +324,8 @@ def _names(params: Mapping):
     return names
 
 
-def parse(text, *, params=None, coordinate=None, constant=False):
+def parse(text: str, *, params: Mapping[str, float] | None = None, coordinate: str | None = None,
+          constant: bool = False) -> sympy.Expr:
     """The sympy expression of one formula (the symbols ``s`` and ``t``; params substituted).
 
     Parameters
@@ -354,7 +363,7 @@ def parse(text, *, params=None, coordinate=None, constant=False):
         raise FormulaError("the formula is nested too deeply", coordinate=coordinate, text=flat) from None
 
 
-def _params(params) -> dict:
+def _params(params: Mapping[str, float] | None) -> dict[str, float]:
     """Validated params: identifiers that shadow nothing, mapped to finite floats."""
     if params is None:
         return {}
@@ -439,7 +448,9 @@ class FormulaCurve(ParametricCurve):
         ``d2r/(ds dt)``), one entry per coordinate.
     """
 
-    def __init__(self, coordinates, formulas, params, exprs, *, s_range, closed, periods, samples, name):
+    def __init__(self, coordinates: Sequence[str], formulas: Sequence[str], params: Mapping[str, float],
+                 exprs: Mapping[str, Sequence[sympy.Expr]], *, s_range: tuple[float, float], closed: bool,
+                 periods: Sequence[float | None] | None, samples: int, name: str | None) -> None:
         self.coordinates = tuple(coordinates)
         self.formulas = tuple(formulas)
         self.params = MappingProxyType(dict(params))
@@ -478,7 +489,7 @@ def _rebuild(coords, params, closed, s_range, periods, name, samples):
     return build(coords, params=params, closed=closed, s_range=s_range, periods=periods, name=name, samples=samples)
 
 
-def _coordinates(coords) -> tuple[list[str], list[str]]:
+def _coordinates(coords: Sequence[str] | Mapping[str, str]) -> tuple[list[str], list[str]]:
     """(names, texts) of the coordinates, from a sequence or a mapping of formulas."""
     if isinstance(coords, Mapping):
         names = [str(k) for k in coords]
@@ -497,7 +508,8 @@ def _coordinates(coords) -> tuple[list[str], list[str]]:
     return names, texts
 
 
-def _constant(value, params, what, where):
+def _constant(value: float | str, params: Mapping[str, float], what: str,
+              where: Mapping[str, Mapping[str, Any]]) -> float:
     """A number, or a constant formula such as ``'2*pi'``, as a float."""
     if isinstance(value, str):
         try:
@@ -510,8 +522,10 @@ def _constant(value, params, what, where):
     raise TypeError(f"{what} must be a number or a constant formula such as '2*pi', got {type(value).__name__}")
 
 
-def build(coords, *, params=None, closed=True, s_range=(0.0, 2.0 * math.pi), periods=None, name=None,
-          samples=1024, where=None) -> FormulaCurve:
+def build(coords: Sequence[str] | Mapping[str, str], *, params: Mapping[str, float] | None = None,
+          closed: bool = True, s_range: Sequence[float | str] = (0.0, 2.0 * math.pi),
+          periods: Sequence[float | str | None] | None = None, name: str | None = None, samples: int = 1024,
+          where: Mapping[str, Mapping[str, Any]] | None = None) -> FormulaCurve:
     """:func:`from_formulas` with ``where``: a map from coordinate name (or ``'s_range[i]'``,
     ``'periods[i]'``) to ``dict(line=..., path=...)``, filled into error messages."""
     where = where or {}
@@ -526,10 +540,11 @@ def build(coords, *, params=None, closed=True, s_range=(0.0, 2.0 * math.pi), per
     lo, hi = (_constant(v, p, f"s_range[{i}]", where) for i, v in enumerate(s_range))
     if not lo < hi:
         raise ValueError(f"s_range must be (s0, s1) with s0 < s1, got ({lo!r}, {hi!r})")
+    wraps: list[float | None] | None = None
     if periods is not None:
         if isinstance(periods, (str, bytes)) or not isinstance(periods, Sequence):
             raise TypeError(f"periods must be None or a sequence of {len(names)} periods or None")
-        periods = [None if v is None else _constant(v, p, f"periods[{i}]", where) for i, v in enumerate(periods)]
+        wraps = [None if v is None else _constant(v, p, f"periods[{i}]", where) for i, v in enumerate(periods)]
 
     sp = _sympy()
     s, t = _symbols()
@@ -543,14 +558,16 @@ def build(coords, *, params=None, closed=True, s_range=(0.0, 2.0 * math.pi), per
     exprs["r_ss"] = [sp.diff(e, s) for e in exprs["r_s"]]
     exprs["r_t"] = [sp.diff(e, t) for e in r]
     exprs["r_st"] = [sp.diff(e, s) for e in exprs["r_t"]]
-    memo = {}
+    memo: dict[sympy.Expr, sympy.Expr] = {}
     exprs = {k: [_numeric_constants(e, memo) for e in v] for k, v in exprs.items()}
-    return FormulaCurve(names, texts, p, exprs, s_range=(lo, hi), closed=closed, periods=periods, samples=samples,
+    return FormulaCurve(names, texts, p, exprs, s_range=(lo, hi), closed=closed, periods=wraps, samples=samples,
                         name=name)
 
 
-def from_formulas(coords, *, params=None, closed=True, s_range=(0.0, 2.0 * math.pi), periods=None, name=None,
-                  samples=1024) -> FormulaCurve:
+def from_formulas(coords: Sequence[str] | Mapping[str, str], *, params: Mapping[str, float] | None = None,
+                  closed: bool = True, s_range: Sequence[float | str] = (0.0, 2.0 * math.pi),
+                  periods: Sequence[float | str | None] | None = None, name: str | None = None,
+                  samples: int = 1024) -> FormulaCurve:
     """A curve ``r(s, t)`` from one formula per coordinate (Sec. II), with exact derivatives.
 
     Parameters

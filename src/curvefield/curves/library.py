@@ -7,6 +7,7 @@ jacobian need no finite differences on them.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_finite_array, as_positive
 from .letters import letter_points
@@ -22,7 +23,7 @@ def _stack(*cols):
     return np.stack(np.broadcast_arrays(*cols), axis=-1)
 
 
-def _with_spec(curve: ParametricCurve, kind: str, *params) -> ParametricCurve:
+def _with_spec(curve: ParametricCurve, kind: str, *params: float) -> ParametricCurve:
     """Tag a library curve with its formula's name and constants, so that a compiled
     kernel can evaluate the same formula without calling back into Python."""
     curve._kernel_spec = (kind, tuple(float(p) for p in params))  # type: ignore[attr-defined]
@@ -115,14 +116,14 @@ def trefoil() -> ParametricCurve:
     ), "trefoil")
 
 
-def _centre(center, name="center"):
+def _centre(center: ArrayLike, name: str = "center") -> np.ndarray:
     c = as_finite_array(center, name)
     if c.ndim != 1 or c.shape[0] < 2:
         raise ValueError(f"{name} must be a point of dimension >= 2, got shape {c.shape}")
     return c
 
 
-def ellipse(a: float = 2.0, b: float = 1.0, center=(0.0, 0.0)) -> ParametricCurve:
+def ellipse(a: float = 2.0, b: float = 1.0, center: ArrayLike = (0.0, 0.0)) -> ParametricCurve:
     """The ellipse ``center + [a cos s, b sin s, 0, ...]``, counter-clockwise.
 
     Its dimension is that of ``center``; it lies in the plane of the first two axes.
@@ -142,7 +143,7 @@ def ellipse(a: float = 2.0, b: float = 1.0, center=(0.0, 0.0)) -> ParametricCurv
     ), "ellipse", a, b, *c)
 
 
-def circle(radius: float = 1.0, center=(0.0, 0.0)) -> ParametricCurve:
+def circle(radius: float = 1.0, center: ArrayLike = (0.0, 0.0)) -> ParametricCurve:
     """The circle of ``radius`` about ``center`` in the plane of the first two axes.
 
     Examples
@@ -154,7 +155,7 @@ def circle(radius: float = 1.0, center=(0.0, 0.0)) -> ParametricCurve:
     return ellipse(r, r, center)
 
 
-def segment(start, end) -> ParametricCurve:
+def segment(start: ArrayLike, end: ArrayLike) -> ParametricCurve:
     """The open straight segment from ``start`` to ``end`` (``s`` in [0, 1])."""
     p = _centre(start, "start")
     q = as_finite_array(end, "end")

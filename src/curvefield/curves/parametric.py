@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_bool, as_finite_array, as_int, as_periods
 from ..errors import CurveEvaluationError, DegenerateCurveError
@@ -12,13 +13,16 @@ from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, TimeCache, wrap_differen
 
 __all__ = ["ParametricCurve"]
 
+#: A user's ``r(s, t)`` or one of its derivatives: ``s (m,)`` and a float ``t`` give ``(m, n)``.
+CurveFunction = Callable[[np.ndarray, float], ArrayLike]
+
 # Times at which r is probed to decide whether it depends on t (see ``static``):
 # 0, 1, and both signs from 1e-3 to 1e6 s at irregular values.
 _PROBE_TIMES = (0.0, 1.0) + tuple(float(v) for v in np.concatenate(
     [np.geomspace(1.3e-3, 1.01e6, 7), -np.geomspace(2.7e-3, 0.97e6, 7)]))
 
 
-def _checked(out, s: np.ndarray, t: float, name: str, dim: int) -> np.ndarray:
+def _checked(out: ArrayLike, s: np.ndarray, t: float, name: str, dim: int) -> np.ndarray:
     """The user's output as float64 ``(m, dim)``, or a CurveEvaluationError saying what is wrong."""
     out = np.asarray(out, dtype=np.float64)
     expected = (s.shape[0], dim)
@@ -90,17 +94,17 @@ class ParametricCurve(Curve):
 
     def __init__(
         self,
-        r: Callable,
-        s_range=(0.0, 2.0 * np.pi),
+        r: CurveFunction,
+        s_range: ArrayLike = (0.0, 2.0 * np.pi),
         closed: bool = True,
-        dr_ds: Callable | None = None,
-        dr_dt: Callable | None = None,
-        periods=None,
+        dr_ds: CurveFunction | None = None,
+        dr_dt: CurveFunction | None = None,
+        periods: Iterable[float | None] | None = None,
         *,
-        d2r_ds2: Callable | None = None,
+        d2r_ds2: CurveFunction | None = None,
         samples: int = 1024,
         static: bool | None = None,
-    ):
+    ) -> None:
         for name, f in (("r", r), ("dr_ds", dr_ds), ("dr_dt", dr_dt), ("d2r_ds2", d2r_ds2)):
             if f is not None and not callable(f):
                 raise TypeError(f"{name} must be callable r(s, t), got {type(f).__name__}")
@@ -157,7 +161,7 @@ class ParametricCurve(Curve):
             return s0 + (s1 - s0) * np.arange(self.samples) / self.samples
         return np.linspace(s0, s1, self.samples)
 
-    def _check(self, out: np.ndarray, s: np.ndarray, t: float, name: str) -> np.ndarray:
+    def _check(self, out: ArrayLike, s: np.ndarray, t: float, name: str) -> np.ndarray:
         out = np.asarray(out, dtype=np.float64)
         return _checked(out, s, t, name, getattr(self, "dim", out.shape[-1] if out.ndim else 0))
 

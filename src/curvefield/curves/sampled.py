@@ -9,15 +9,20 @@ snapped to the nearest sample.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._validate import as_bool, as_finite_array, as_int, as_periods
 from ..errors import CurveEvaluationError, DegenerateCurveError
 from .base import Curve, TimeCache, wrap_difference
 
 __all__ = ["SampledCurve"]
+
+_Periods = tuple[float | None, ...] | None
+#: A moving point sequence: ``t`` gives the points ``(m(t), n)``.
+PointsFunction = Callable[[float], ArrayLike]
 
 
 class _Spline:
@@ -27,7 +32,7 @@ class _Spline:
     ``offset`` a multiple of the periods, and ``r(u + j) = r(u) + j offset``.
     """
 
-    def __init__(self, points: np.ndarray, closed: bool, periods, name: str):
+    def __init__(self, points: np.ndarray, closed: bool, periods: _Periods, name: str) -> None:
         from scipy.interpolate import CubicSpline  # deferred: keeps `import curvefield` fast
 
         steps = wrap_difference(points[1:] - points[:-1], periods)
@@ -60,7 +65,7 @@ class _Spline:
         self.coef = np.ascontiguousarray(spline.c)  # (4, k, n), highest power first
         self.nodes = nodes
 
-    def evaluate(self, s: np.ndarray, order: int):
+    def evaluate(self, s: np.ndarray, order: int) -> list[np.ndarray]:
         """``r`` and its ``s``-derivatives up to ``order`` (0, 1 or 2) at ``s (m,)``."""
         if self.closed:
             turns = np.floor(s)
@@ -82,7 +87,7 @@ class _Spline:
         return out
 
 
-def _validated_points(points, name: str, dim) -> np.ndarray:
+def _validated_points(points: ArrayLike, name: str, dim: int | None) -> np.ndarray:
     try:
         p = as_finite_array(points, name)
     except (TypeError, ValueError) as exc:
@@ -94,7 +99,8 @@ def _validated_points(points, name: str, dim) -> np.ndarray:
     return p
 
 
-def _make_geometry(points: np.ndarray, name: str, closed: bool, periods, samples: int):
+def _make_geometry(points: np.ndarray, name: str, closed: bool, periods: _Periods,
+                   samples: int) -> tuple[_Spline, np.ndarray, np.ndarray]:
     """The spline through ``points``, the coarse grid of ``s`` and its points."""
     if closed and points.shape[0] > 2:
         # A last point repeating the first (modulo the torus periods) closes the curve.
@@ -123,10 +129,11 @@ def _make_geometry(points: np.ndarray, name: str, closed: bool, periods, samples
 class _Builder:
     """Builds the geometry of a moving point sequence at a time (held by the TimeCache)."""
 
-    def __init__(self, points_fn, closed, periods, samples, dim):
+    def __init__(self, points_fn: PointsFunction | None, closed: bool, periods: _Periods, samples: int,
+                 dim: int) -> None:
         self.points_fn, self.closed, self.periods, self.samples, self.dim = points_fn, closed, periods, samples, dim
 
-    def __call__(self, t: float):
+    def __call__(self, t: float) -> tuple[_Spline, np.ndarray, np.ndarray]:
         if self.points_fn is None:
             raise ValueError("a static SampledCurve has no geometry to build at a time")
         raw = self.points_fn(t)
@@ -174,12 +181,13 @@ class SampledCurve(Curve):
     True
     """
 
-    def __init__(self, points, closed: bool = True, periods=None, *, samples: int = 1000):
+    def __init__(self, points: ArrayLike | PointsFunction, closed: bool = True,
+                 periods: Iterable[float | None] | None = None, *, samples: int = 1000) -> None:
         self.closed = as_bool(closed, "closed")
         self.samples = as_int(samples, "samples", minimum=8)
         self.s_range = (0.0, 1.0)
         if callable(points):
-            self._points_fn: Callable | None = points
+            self._points_fn: PointsFunction | None = points
             first = self._validated(points(0.0), "points(t)", dim=None)
             self.is_static = False
         else:
@@ -189,6 +197,7 @@ class SampledCurve(Curve):
         self.dim = first.shape[1]
         self.periods = as_periods(periods, self.dim)
         self._spline_at = TimeCache(_Builder(self._points_fn, self.closed, self.periods, self.samples, self.dim))
+        self._static: tuple[_Spline, np.ndarray, np.ndarray] | None
         if self.is_static:
             self._static = self._make(first, "points")
         else:
@@ -196,7 +205,8 @@ class SampledCurve(Curve):
             self._make(first, "points(t)")  # fail now, not at the first query
 
     @classmethod
-    def from_waypoints(cls, waypoints, closed: bool = True, periods=None, *, samples: int = 1000):
+    def from_waypoints(cls, waypoints: ArrayLike, closed: bool = True, periods: Iterable[float | None] | None = None,
+                       *, samples: int = 1000) -> SampledCurve:
         """A smooth curve through a few waypoints (the paper's interpolation remark, Sec. VI-A).
 
         A cubic spline in the chord-length parameter (periodic when ``closed``), sampled
@@ -212,13 +222,13 @@ class SampledCurve(Curve):
         return cls(waypoints, closed=closed, periods=periods, samples=samples)
 
     # ----- construction -----
-    def _validated(self, points, name: str, dim) -> np.ndarray:
+    def _validated(self, points: ArrayLike, name: str, dim: int | None) -> np.ndarray:
         return _validated_points(points, name, dim)
 
-    def _make(self, points: np.ndarray, name: str):
+    def _make(self, points: np.ndarray, name: str) -> tuple[_Spline, np.ndarray, np.ndarray]:
         return _make_geometry(points, name, self.closed, self.periods, self.samples)
 
-    def _geometry(self, t: float):
+    def _geometry(self, t: float) -> tuple[_Spline, np.ndarray, np.ndarray]:
         return self._static if self._static is not None else self._spline_at(float(t))
 
     # ----- kernels -----

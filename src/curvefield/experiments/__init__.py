@@ -43,8 +43,8 @@ import queue as queue_module
 import time
 import traceback
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -179,7 +179,7 @@ def _normalize_row(r, experiment: str) -> dict:
         raise TypeError(f"a row must be a dict, got {type(r).__name__}")
     ours = next((r[k] for k in ("our_value", "ours", "value") if k in r), None)
     paper = next((r[k] for k in ("paper_value", "paper") if k in r), None)
-    return row(r.get("experiment", experiment), r.get("quantity", r.get("name", "?")), paper, ours,
+    return row(r.get("experiment", experiment), str(r.get("quantity", r.get("name", "?"))), paper, ours,
                r.get("unit", ""), r.get("note", ""))
 
 
@@ -277,7 +277,7 @@ def _run_one(name: str, out_dir: str, quick: bool, seed: int, report: Callable |
     start = time.perf_counter()
     try:
         module = exp.load()
-        run = getattr(module, "run")
+        run = module.run
     except Exception as exc:  # missing module or dependency, or a module that fails to import
         return Outcome(name, exp.title, "not available", time.perf_counter() - start,
                        message=f"{type(exc).__name__}: {exc}")

@@ -92,7 +92,7 @@ class ReportingField(VectorField):
 
 
 def fly(curve, v_r: float, kf: float, p0, duration: float, sigma_tau: float, sigma_omega: float, seed: int,
-        report=None, params: QuadrotorParams = QuadrotorParams()):
+        report=None, params: QuadrotorParams = QuadrotorParams()):  # noqa: B008 (a frozen dataclass)
     """Fly ``curve`` with the quadrotor model; ``report(fraction)`` follows the flight.
 
     Returns ``(field, result)``: the plain field (for post-processing) and the

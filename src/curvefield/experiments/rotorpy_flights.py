@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import math
 import pathlib
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from .. import analysis
-from ..curves import deforming_saddle, figure_eight, trefoil
+from ..curves import Curve, deforming_saddle, figure_eight, trefoil
 from ..field import VectorField
 from ..gains import ArctanGain
 from ..integrations import rotorpy as rp
@@ -66,7 +68,7 @@ class Task:
 
     name: str
     label: str
-    make_curve: object
+    make_curve: Callable[[], Curve]
     v_r: float
     kf: float
     x0: tuple | None
@@ -263,11 +265,12 @@ def _run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None) -> dic
     files = [save_figure(_draw(outcomes, TASKS), out_dir, "rotorpy_flights.png")]
 
     prm = VEHICLE.quadrotor_params()
+    max_thrust = cast(float, prm.max_thrust)  # resolved to a float by QuadrotorParams
     rows = [
         row("rotorpy", "vehicle mass (RotorPy's Hummingbird)", 0.5, prm.m, "kg",
             "agrees with the mass of Sec. VI-D; our model and controller use RotorPy's constants"),
-        row("rotorpy", "largest collective thrust n k_eta w_max^2", None, prm.max_thrust, "N",
-            f"thrust-to-weight {prm.max_thrust / prm.hover_thrust:.1f}; the same limit for our model"),
+        row("rotorpy", "largest collective thrust n k_eta w_max^2", None, max_thrust, "N",
+            f"thrust-to-weight {max_thrust / prm.hover_thrust:.1f}; the same limit for our model"),
         row("rotorpy", "linear drag c_d = n k_d w_hover known to the controller", None, prm.drag, "N s/m",
             "RotorPy's horizontal rotor drag at hover; its vertical inflow drag, lift and wind are not modelled"),
         row("rotorpy", "body-rate gain k_w of RotorPy's thrust + body-rate interface (our choice)", None,
@@ -286,8 +289,8 @@ def _run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None) -> dic
     spread = ", ".join(f"{m:g} +- {d:g}" for m, d in zip(gusts.mean, gusts.spread))
     text = [
         f"RotorPy {_rotorpy_version()} (`rotorpy.vehicles.multirotor.Multirotor`, its RK45 integrator, aerodynamics "
-        f"on) flies its Hummingbird: m = {prm.m} kg (the mass of Sec. VI-D), thrust 0-{prm.max_thrust:.1f} N "
-        f"(thrust-to-weight {prm.max_thrust / prm.hover_thrust:.1f}), motor lag "
+        f"on) flies its Hummingbird: m = {prm.m} kg (the mass of Sec. VI-D), thrust 0-{max_thrust:.1f} N "
+        f"(thrust-to-weight {max_thrust / prm.hover_thrust:.1f}), motor lag "
         f"{VEHICLE.quad_params()['tau_m'] * 1e3:g} ms, stepped at {RATE_HZ:g} Hz. 'Thrust + body rates': our "
         f"controller (k_v = 4, k_w = 8, |omega| <= {prm.max_body_rate:g} rad/s) at {CONTROL_HZ:g} Hz drives "
         f"RotorPy's 'cmd_ctbr', whose body-rate loop gain we set to {VEHICLE.rate_gain:g} 1/s (the Hummingbird's own "

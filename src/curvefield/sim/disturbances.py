@@ -52,7 +52,7 @@ class Disturbance(ABC):
         return None
 
     @abstractmethod
-    def sample(self, t: float, x: np.ndarray, sample: FieldSample, rng) -> np.ndarray:
+    def sample(self, t: float, x: np.ndarray, sample: FieldSample, rng: np.random.Generator | None) -> np.ndarray:
         """The disturbance at positions ``x (..., n)`` and time ``t``.
 
         Parameters
@@ -86,7 +86,8 @@ class NoDisturbance(Disturbance):
     def max_norm(self) -> float:
         return 0.0
 
-    def sample(self, t, x, sample, rng):
+    def sample(self, t: float, x: np.ndarray, sample: FieldSample | None,
+               rng: np.random.Generator | None) -> np.ndarray:
         return np.zeros(np.shape(x), dtype=np.float64)
 
 
@@ -125,7 +126,8 @@ class BoundedRandom(Disturbance):
         """``bound``: the supremum, never attained."""
         return self.bound
 
-    def sample(self, t, x, sample, rng):
+    def sample(self, t: float, x: np.ndarray, sample: FieldSample | None,
+               rng: np.random.Generator | None) -> np.ndarray:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator for BoundedRandom, got {type(rng).__name__}")
         shape = np.shape(x)
@@ -171,7 +173,8 @@ class ConstantBias(Disturbance):
     def dim(self) -> int:
         return len(self.vector)
 
-    def sample(self, t, x, sample, rng):
+    def sample(self, t: float, x: np.ndarray, sample: FieldSample | None,
+               rng: np.random.Generator | None) -> np.ndarray:
         shape = np.shape(x)
         if shape[-1] != len(self.vector):
             raise ValueError(
@@ -217,7 +220,7 @@ class Adversarial(Disturbance):
     def max_norm(self) -> float:
         return self.magnitude
 
-    def sample(self, t, x, sample, rng):
+    def sample(self, t: float, x: np.ndarray, sample: FieldSample, rng: np.random.Generator | None) -> np.ndarray:
         if not isinstance(sample, FieldSample):
             raise TypeError(f"sample must be the FieldSample at (x, t) for Adversarial, got {type(sample).__name__}")
         Dvec = np.asarray(sample.distance_vector, dtype=np.float64)

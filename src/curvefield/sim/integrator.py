@@ -12,8 +12,10 @@ from __future__ import annotations
 import copy
 import numbers
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import integrate
 
 from .. import analysis
@@ -22,6 +24,9 @@ from ..errors import AssumptionError
 from ..field import FieldSample, VectorField
 from .disturbances import Disturbance, NoDisturbance
 from .result import SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = ["simulate_integrator", "IntegratorResult", "METHODS"]
 
@@ -86,7 +91,7 @@ class IntegratorResult(SimulationResult):
     delta_u: float | None
     v_m: float
 
-    def plot(self, ax=None, bound: float | None = None):
+    def plot(self, ax: Axes | None = None, bound: float | None = None) -> Axes:
         """Plot ``D(t)`` and the tube radius (or ``bound``); returns the axes."""
         return super().plot(ax=ax, bound=self.tube_radius if bound is None else bound)
 
@@ -99,10 +104,11 @@ class _EndReached(Exception):
     """Raised inside the adaptive solver's right-hand side past the end of an open curve."""
 
 
-def simulate_integrator(field: VectorField, x0, duration: float, *, dt: float = 0.01, method: str = "rk4",
-                        disturbance: Disturbance | None = None, seed=None, t0: float = 0.0,
-                        delta_u: float | None = None, v_m: float | None = None, max_steps: int = 1_000_000,
-                        rtol: float = 1e-6, atol: float = 1e-9):
+def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, dt: float = 0.01, method: str = "rk4",
+                        disturbance: Disturbance | None = None, seed: int | np.random.SeedSequence | None = None,
+                        t0: float = 0.0, delta_u: float | None = None, v_m: float | None = None,
+                        max_steps: int = 1_000_000, rtol: float = 1e-6,
+                        atol: float = 1e-9) -> IntegratorResult | tuple[IntegratorResult, ...]:
     """Simulate the integrator robot ``x' = Psi(x, t) + delta_u(t)`` (Sec. IV, Prop. 3).
 
     Parameters

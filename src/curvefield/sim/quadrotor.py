@@ -35,13 +35,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_time, as_rng, as_vector3
+from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_rng, as_time, as_vector3
 from ..errors import AssumptionError
 from ..field import VectorField
 from .result import SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
     "QuadrotorParams",
@@ -187,7 +192,7 @@ class QuadrotorParams:
         object.__setattr__(self, "min_thrust", float(lo))
         object.__setattr__(self, "max_body_rate", as_positive(self.max_body_rate, "max_body_rate"))
 
-    def drag_force(self, v) -> np.ndarray:
+    def drag_force(self, v: ArrayLike) -> np.ndarray:
         """``f_d(v) = -c_d v``, N, for velocities ``v (..., 3)`` in m/s."""
         return -self.drag * np.asarray(v, dtype=np.float64)
 
@@ -234,7 +239,11 @@ class QuadrotorState:
         object.__setattr__(self, "attitude", _as_rotation(self.attitude, "attitude"))
 
 
-def _as_state(state) -> QuadrotorState:
+#: A state as the functions take it: a QuadrotorState or its fields ``(p, v, R)``.
+StateLike = QuadrotorState | tuple[ArrayLike, ArrayLike, ArrayLike] | list[ArrayLike]
+
+
+def _as_state(state: StateLike) -> QuadrotorState:
     if isinstance(state, QuadrotorState):
         return state
     if isinstance(state, (tuple, list)) and len(state) == 3:
@@ -288,8 +297,8 @@ def _step(p, v, R, thrust, rate, h, m, g, c):
     return p_new, v_new, R_full
 
 
-def quadrotor_step(state, thrust: float, body_rate, dt: float, params: QuadrotorParams = QuadrotorParams()
-                   ) -> QuadrotorState:
+def quadrotor_step(state: StateLike, thrust: float, body_rate: ArrayLike, dt: float,
+                   params: QuadrotorParams = QuadrotorParams()) -> QuadrotorState:
     """Advance eq. (56) by ``dt`` with the inputs held constant (zero-order hold).
 
     The attitude is advanced exactly by the exponential map,
@@ -333,7 +342,8 @@ def quadrotor_step(state, thrust: float, body_rate, dt: float, params: Quadrotor
     return QuadrotorState(p, v, R)
 
 
-def quadrotor_rollout(state, thrust, body_rate, dt: float, params: QuadrotorParams = QuadrotorParams()):
+def quadrotor_rollout(state: StateLike, thrust: ArrayLike, body_rate: ArrayLike, dt: float,
+                      params: QuadrotorParams = QuadrotorParams()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Integrate eq. (56) open loop for a sequence of held inputs (one :func:`quadrotor_step` each).
 
     Parameters
@@ -403,7 +413,7 @@ def _reference_attitude(a, yaw):
     return np.column_stack([x, y, z])
 
 
-def reference_attitude(a_r, yaw: float) -> np.ndarray:
+def reference_attitude(a_r: ArrayLike, yaw: float) -> np.ndarray:
     """The reference attitude of step 3: z axis along ``a_r``, yaw ``yaw``.
 
     ``z_r = a_r/|a_r|``, ``x_r = normalize(y_c x z_r)`` with
@@ -568,8 +578,8 @@ class QuadrotorController:
             raise TypeError(f"feedforward must be a bool, got {type(self.feedforward).__name__}")
         object.__setattr__(self, "feedforward", bool(self.feedforward))
 
-    def command(self, field: VectorField, state, t: float, params: QuadrotorParams = QuadrotorParams(),
-                prev=None) -> tuple[float, np.ndarray, ControlDiagnostics]:
+    def command(self, field: VectorField, state: StateLike, t: float, params: QuadrotorParams = QuadrotorParams(),
+                prev: ArrayLike | None = None) -> tuple[float, np.ndarray, ControlDiagnostics]:
         """Thrust and body rate for ``state`` at time ``t`` (steps 1-5).
 
         Parameters
@@ -734,7 +744,7 @@ class QuadrotorResult(SimulationResult):
             raise ValueError(f"after must be at most the final time {self.t[-1]}, got {after}")
         return float(np.max(self.delta_u_measured[sel]))
 
-    def plot_controls(self, ax=None):
+    def plot_controls(self, ax: Axes | None = None) -> Axes:
         """The control signals as in Fig. 10 (bottom): ``tau`` in black, ``omega`` in r, g, b."""
         import matplotlib.pyplot as plt  # optional dependency: the 'plot' extra
 
@@ -748,9 +758,11 @@ class QuadrotorResult(SimulationResult):
         return ax
 
 
-def simulate_quadrotor(field: VectorField, p0, duration: float, *, params: QuadrotorParams = QuadrotorParams(),
-                       controller: QuadrotorController = QuadrotorController(), dt: float = 0.025, v0=None,
-                       R0=None, sigma_tau: float = 0.0, sigma_omega: float = 0.0, seed=None,
+def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
+                       params: QuadrotorParams = QuadrotorParams(),
+                       controller: QuadrotorController = QuadrotorController(), dt: float = 0.025,
+                       v0: ArrayLike | None = None, R0: ArrayLike | None = None, sigma_tau: float = 0.0,
+                       sigma_omega: float = 0.0, seed: int | np.random.Generator | None = None,
                        max_steps: int = 100_000) -> QuadrotorResult:
     """Fly the quadrotor of eq. (56) along ``field`` (Sec. VI-D, Figs. 9-10).
 
@@ -952,7 +964,8 @@ def _infeasible_from_run(rec, count, prm, field, t_end):
     if late < 0.5 * before:
         return None
     try:
-        need = f"; flying the curve itself at v_r = {field.v_r:.6g} needs up to {_thrust_on_curve(field, prm, t_end):.4g} N"
+        need = (f"; flying the curve itself at v_r = {field.v_r:.6g} needs up to "
+                f"{_thrust_on_curve(field, prm, t_end):.4g} N")
     except ValueError:  # the estimate is a courtesy: the field may fail on its own curve (Assumption 3)
         need = ""
     return (f"the thrust was saturated at max_thrust = {prm.max_thrust:.6g} N in {100 * frac:.0f} % of the "

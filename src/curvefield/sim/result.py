@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = ["SimulationResult", "STATUSES"]
 
@@ -47,7 +51,7 @@ class SimulationResult:
         """True when the run ended as planned ("success" or "end reached")."""
         return self.status in ("success", "end reached")
 
-    def plot(self, ax=None, bound: float | None = None):
+    def plot(self, ax: Axes | None = None, bound: float | None = None) -> Axes:
         """Plot ``D(t)`` (and a horizontal ``bound``, e.g. the tube radius); returns the axes."""
         import matplotlib.pyplot as plt  # optional dependency: the 'plot' extra
 
