@@ -495,3 +495,45 @@ def test_a_changed_source_drops_every_cached_kernel(tmp_path):
     (tmp_path / "b.py").write_text("y = 3\n")  # the other module changed
     assert drop_stale_cache(tmp_path)
     assert not any(f.exists() for f in kernels)
+
+
+@pytest.mark.parametrize("name", ["letter-U", "saddle", "segment-3d", "sampled-torus-loop", "figure-eight"])
+def test_one_point_call_equals_the_general_path(name):
+    """``field(x, t)`` for one point takes the fixed-argument call (``_compiled.OnePoint``):
+    bit for bit the row of a batch, for every point and time, and numpy's values."""
+    curve, times = CASES[name]
+    field = VectorField(curve, 4.0, ArctanGain(2.0))
+    X = _points(name, curve, times[-1], seed=5)
+    for t in times:
+        batch = field(X, t)
+        for i in range(0, X.shape[0], 7):
+            np.testing.assert_array_equal(field(X[i].copy(), t), batch[i])
+    assert isinstance(field._one_point, _compiled.OnePoint)
+    ref = _numpy_sample(field, X, times[-1])
+    clear = ~ref["ambiguous"]
+    got = np.array([field(x.copy(), times[-1]) for x in X])
+    assert np.all(_close(got[clear], ref["psi"][clear], 1e-9))
+
+
+def test_one_point_call_follows_the_fields_settings_and_checks_its_input():
+    curve = CASES["letter-U"][0]
+    field = VectorField(curve, 1.0, ArctanGain(2.0))
+    x = np.array([1.0, 2.0])
+    first = field(x, 0.0)
+    assert isinstance(field._one_point, _compiled.OnePoint)
+    field.v_r = 2.5  # a changed setting makes the call again
+    assert field._one_point is None
+    np.testing.assert_array_equal(field(x, 0.0), VectorField(curve, 2.5, ArctanGain(2.0))(x, 0.0))
+    assert np.linalg.norm(field(x, 0.0)) == pytest.approx(2.5) and np.linalg.norm(first) == pytest.approx(1.0)
+    strided = np.array([1.0, 9.0, 2.0])[::2]  # not contiguous: the general path, the same values
+    np.testing.assert_array_equal(field(strided, 0.0), field(x, 0.0))
+    for bad in (np.array([np.nan, 0.0]), np.array([1e200, 0.0])):
+        with pytest.raises(ValueError, match="x"):
+            field(bad, 0.0)
+    with pytest.raises(ValueError, match="t"):
+        field(x, float("inf"))
+    fast = VectorField(deforming_saddle(omega1=0.5), 0.5, ArctanGain(1.0))
+    p = _points("saddle", fast.curve, 3.0, seed=11)
+    with pytest.raises(AssumptionError):
+        for q in p:
+            fast(q.copy(), 3.0)

@@ -15,6 +15,7 @@ multiple of ``T*``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -159,12 +160,31 @@ class VectorField:
                 f"normalized={self.normalized}, reverse={self.reverse})")
 
     # ----- public API -----
+    _one_point: _compiled.OnePoint | Literal[False] | None = None  # None: not made yet; False: it does not apply
+
+    def __setattr__(self, name: str, value: object) -> None:
+        super().__setattr__(name, value)
+        if name != "_one_point":  # any setting changed: the one-point call is made again
+            super().__setattr__("_one_point", None)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_one_point"] = None  # compiled code: made again where the field is used
+        return state
+
     def __call__(self, x: ArrayLike, t: float = 0.0) -> np.ndarray:
         """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
+        one = self._one_point
+        if one and type(x) is np.ndarray and x.shape == (one.n,) and x.dtype == np.float64 and type(t) is float:
+            psi = one(x, t)  # a control loop's call: the same kernel call without the layers
+            if psi is not None:
+                return psi
         X, t, shape = self._inputs(x, t)
         psi = _compiled.psi(self, X, t)  # the lean compiled path (None: unsupported, or it must raise)
         if psi is None:
             psi = self._sample(X, t, None)["psi"]
+        elif one is None:
+            self._one_point = _compiled.one_point(self, t) or False  # False: it does not apply
         return np.array(psi).reshape(shape + (self.curve.dim,))
 
     def evaluate(self, x: ArrayLike, t: float = 0.0, prev: ArrayLike | None = None) -> FieldSample:

@@ -37,16 +37,19 @@ True
 from __future__ import annotations
 
 import functools
+import math
 import os
 
 import numpy as np
 
+from .._validate import MAX_COORDINATE as _MAX_COORDINATE
 from ..curves.formula import FormulaCurve
 from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
 
-__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "coarse_candidates", "gain_code", "GAIN_CODES"]
+__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "one_point", "OnePoint", "coarse_candidates",
+           "gain_code", "GAIN_CODES"]
 
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
 
@@ -388,6 +391,58 @@ def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
 def gain_code(gain) -> int | None:
     """The compiled code of a gain (exactly ArctanGain or RationalGain), or None."""
     return GAIN_CODES.get(type(gain))
+
+
+class OnePoint:
+    """``field(x, t)`` for one point ``x (n,)``: the compiled call with every argument but
+    the point and the time fixed once (a control loop's call, without the layers).
+
+    Built by :func:`one_point` for a field whose curve has a kernel valid at all times;
+    :meth:`__call__` returns None whenever the general path must decide (another kernel
+    memoized on the curve, a non-finite or huge input, a failing status: the general
+    path then raises or recomputes), so its values are always the general path's.
+    """
+
+    __slots__ = ("kernel", "curve_dict", "n", "fn", "head", "tail", "WF", "WB", "lo", "hi")
+
+    def __init__(self, kernel, curve, K: int, tail: tuple):
+        self.kernel = kernel
+        self.curve_dict = curve.__dict__
+        self.n = kernel.dim
+        self.fn = kernel._evaluate_batch
+        self.head = kernel._field_args
+        lay = kernel._layouts.get(K) or kernel._layouts.setdefault(K, _Layout(kernel.dim, K))
+        self.tail = (tail[0], K) + tail[1:]
+        self.WF, self.WB = lay.WF_field, lay.WB_field
+        self.lo, self.hi = lay.psi.start, lay.psi.stop
+
+    def __call__(self, x: np.ndarray, t: float):
+        if self.curve_dict.get(_MEMO) is not self.kernel or not math.isfinite(t) or not x.flags.c_contiguous:
+            return None
+        for v in x.tolist():
+            if not abs(v) <= _MAX_COORDINATE:
+                return None
+        F = np.empty((1, self.WF))
+        B = np.empty((1, self.WB), dtype=np.bool_)
+        if self.fn(*self.head, x.reshape(1, self.n), t, *self.tail, F, B, 0):
+            return None
+        return F[0, self.lo:self.hi].copy()
+
+
+def one_point(field, t: float):
+    """The :class:`OnePoint` call of ``field``, or None where it does not apply (no
+    kernel, one valid at a single time, a program kernel, an unsupported field)."""
+    k = kernel_for(field.curve, t)
+    if type(k) is not Kernel or k.t is not None or not k.supports_field:
+        return None
+    gain = field.gain
+    code = GAIN_CODES.get(type(gain))
+    if code is None or (not k.static and field.feedforward != "auto"):
+        return None
+    K = min(int(field.max_candidates), k.m)
+    tail = (float(field.tie_tolerance), 0.0, float(field.v_r), int(code), float(gain.kf), bool(field.normalized),
+            bool(field.reverse), field.on_fast_curve == "saturate")
+    return OnePoint(k, field.curve, K, tail)
 
 
 def psi(field, X, t: float):
