@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._argtypes import positive_int
+
 __all__ = ["paper_closest_s", "paper_field", "Sizes", "FULL", "QUICK", "Row", "run", "format_table", "machine",
            "add_arguments", "run_from_args", "main"]
 
@@ -617,33 +619,27 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         for r in rows:
             r.note = "t = 10 s, v_r = 2.1, kf = 1.8; baseline re-solves at t + 1e-6 for dD/dt"
 
-    # 5-6: the same saddle as a user's plain numpy ParametricCurve (the numpy path).
-    def user_case():
-        f = VectorField(user_saddle(), 2.1, ArctanGain(1.8))
+    # 5-6: the same saddle as a user's curve: a plain numpy function, or formula text.
+    def users_saddle(key, curve, note):
+        f = VectorField(curve, 2.1, ArctanGain(1.8))
         X = _space_points(sz.user_batch)
-        rows = [R["user_saddle_batch"], R["user_saddle_single"]]
-        checks["user_saddle_vs_baseline"] = _pair(rows, f, SADDLE_T, X, sz.user_single, saddle_baseline(f),
-                                                  sz.baseline, repeats)
+        rows = [R[f"{key}_batch"], R[f"{key}_single"]]
+        checks[f"{key}_vs_baseline"] = _pair(rows, f, SADDLE_T, X, sz.user_single, saddle_baseline(f), sz.baseline,
+                                            repeats)
         builtin = VectorField(deforming_saddle(**SADDLE), 2.1, ArctanGain(1.8))
         k = min(X.shape[0], 1000)
-        checks["user_saddle_vs_builtin_max_abs_psi_difference"] = float(
+        checks[f"{key}_vs_builtin_max_abs_psi_difference"] = float(
             np.max(np.abs(f(X[:k], SADDLE_T) - builtin(X[:k], SADDLE_T))))
         for r in rows:
-            r.note = "t = 10 s; a user's function: the coarse stage compiled, the refinement on numpy"
+            r.note = note
 
-    # 5b-6b: the same saddle as formula text, the user's route to the compiled kernels.
-    def formula_case():
-        f = VectorField(formula_saddle(), 2.1, ArctanGain(1.8))
-        X = _space_points(sz.user_batch)
-        rows = [R["formula_saddle_batch"], R["formula_saddle_single"]]
-        checks["formula_saddle_vs_baseline"] = _pair(rows, f, SADDLE_T, X, sz.user_single, saddle_baseline(f),
-                                                     sz.baseline, repeats)
-        builtin = VectorField(deforming_saddle(**SADDLE), 2.1, ArctanGain(1.8))
-        k = min(X.shape[0], 1000)
-        checks["formula_saddle_vs_builtin_max_abs_psi_difference"] = float(
-            np.max(np.abs(f(X[:k], SADDLE_T) - builtin(X[:k], SADDLE_T))))
-        for r in rows:
-            r.note = "t = 10 s; formulas parsed by sympy, run by the compiled program interpreter"
+    def user_case():
+        users_saddle("user_saddle", user_saddle(),
+                     "t = 10 s; a user's function: the coarse stage compiled, the refinement on numpy")
+
+    def formula_case():  # the user's route to the compiled kernels
+        users_saddle("formula_saddle", formula_saddle(),
+                     "t = 10 s; formulas parsed by sympy, run by the compiled program interpreter")
 
     # 7: a long sampled curve against a short one (how the closest point scales with m).
     def sampled_case():
@@ -802,22 +798,12 @@ def format_table(result: dict) -> str:
 # Command line (``curvefield bench`` and ``benchmarks/run.py``).
 # ---------------------------------------------------------------------------------------
 
-def _positive_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--quick``, ``--json PATH`` and ``--repeats N`` to ``parser``."""
     parser.add_argument("--quick", action="store_true",
                         help="reduced sizes, a smoke run of a few seconds (marks indicative only)")
     parser.add_argument("--json", metavar="PATH", default=None, help="also write the results as JSON here")
-    parser.add_argument("--repeats", type=_positive_int, default=None, metavar="N",
+    parser.add_argument("--repeats", type=positive_int, default=None, metavar="N",
                         help="repeats of every timing, the median is reported (default: 5; 3 with --quick)")
     return parser
 

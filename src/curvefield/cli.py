@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._argtypes import nonnegative_int, positive_int
+
 __all__ = ["main", "build_parser"]
 
 _EXAMPLES = """\
@@ -59,23 +61,6 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(self, message)
 
 
-def _nonnegative_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
-
-
-def _positive_int(text):
-    v = _nonnegative_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``, ``sweep``,
     ``field``, ``simulate``)."""
@@ -93,9 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="reproduction", metavar="DIR",
                      help="output directory for the PNGs, report.md and summary.json (default: ./reproduction)")
     rep.add_argument("--quick", action="store_true", help="coarse grids and short flights (the whole set in < 1 min)")
-    rep.add_argument("--seed", type=_nonnegative_int, default=0, metavar="N",
+    rep.add_argument("--seed", type=nonnegative_int, default=0, metavar="N",
                      help="seed of every random draw (default: 0)")
-    rep.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+    rep.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                      help="worker processes (default: 2 on a machine with 2 or more cores, else 1)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     rep.add_argument("--list", action="store_true", help="list the experiments and exit")

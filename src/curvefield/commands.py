@@ -26,6 +26,8 @@ import sys
 
 import numpy as np
 
+from ._argtypes import positive_int
+
 __all__ = [
     "UsageError",
     "curve_names",
@@ -195,14 +197,6 @@ def _nonnegative(text: str) -> float:
     return v
 
 
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
 def _point(text: str) -> tuple[float, ...]:
@@ -284,11 +278,11 @@ def add_field_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     _add_field_options(parser)
     parser.add_argument("--t", type=_float, default=0.0, metavar="T", help="the time shown, s (default: 0)")
     parser.add_argument("--plot", required=True, metavar="PNG", help="the image to write (.png, .pdf, .svg)")
-    parser.add_argument("--arrows", type=_count, default=None, metavar="N",
+    parser.add_argument("--arrows", type=positive_int, default=None, metavar="N",
                         help="arrows per side of the grid (default: 25 in 2-D, 6 in 3-D)")
-    parser.add_argument("--paths", type=_count, default=_PATHS, metavar="N",
+    parser.add_argument("--paths", type=positive_int, default=_PATHS, metavar="N",
                         help=f"paths of x' = Psi drawn (default: {_PATHS})")
-    parser.add_argument("--resolution", type=_count, default=None, metavar="N",
+    parser.add_argument("--resolution", type=positive_int, default=None, metavar="N",
                         help="grid points per side for the singular set (default: 200 in 2-D, 24 in 3-D)")
     return parser
 
@@ -449,7 +443,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     parser.add_argument("--animate", default=None, metavar="FILE",
                         help="also write an animation, .gif (Pillow) or .mp4 (needs ffmpeg)")
     parser.add_argument("--fps", type=_positive, default=20.0, metavar="F", help="animation frames per second")
-    parser.add_argument("--max-frames", type=_count, default=200, metavar="N",
+    parser.add_argument("--max-frames", type=positive_int, default=200, metavar="N",
                         help="cap on the animation's frames (default: 200)")
     return parser
 

@@ -57,6 +57,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
+from ._argtypes import positive_int
 from .sweep_spec import SweepSpec, SweepSpecError, build_curve, load_spec, parse_spec
 
 if TYPE_CHECKING:
@@ -580,22 +581,12 @@ examples:
 """
 
 
-def _positive_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``SPEC``, ``--scheduler``, ``--workers``, ``--out``, ``--quick``, ``--no-progress``."""
     parser.add_argument("spec", metavar="SPEC", help="the study: a .yaml, .yml or .toml file")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="connect to the Dask scheduler at ADDRESS instead of starting a local cluster")
-    parser.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+    parser.add_argument("--workers", type=positive_int, default=None, metavar="N",
                         help=f"worker processes of the local cluster (default: {DEFAULT_WORKERS})")
     parser.add_argument("--out", default="sweep", metavar="DIR",
                         help="output directory for sweep.csv, sweep.parquet, sweep.png, summary.txt (default: ./sweep)")

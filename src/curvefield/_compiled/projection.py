@@ -749,18 +749,8 @@ def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, mar
             is_min = True
         elif v > level:
             continue
-        elif k == 0:
-            if closed:
-                is_min = v < d2buf[m - 1] and v <= d2buf[1]
-            else:
-                is_min = v <= d2buf[1]
-        elif k == m - 1:
-            if closed:
-                is_min = v < d2buf[m - 2] and v <= d2buf[0]
-            else:
-                is_min = v < d2buf[m - 2]
         else:
-            is_min = v < d2buf[k - 1] and v <= d2buf[k + 1]
+            is_min = _is_local_min(d2buf, k, m, closed, v)
         if not is_min:
             continue
         # stable insertion by (d2, index)
