@@ -393,6 +393,19 @@ def gain_code(gain) -> int | None:
     return GAIN_CODES.get(type(gain))
 
 
+def _field_kernel(field, t: float):
+    """``(kernel, gain code)`` when the compiled kernels can compute ``field`` at ``t``
+    (a kernel that supports the field, a gain that is exactly ArctanGain or
+    RationalGain, and no 'resolve' feedforward on a moving curve), else None."""
+    k = kernel_for(field.curve, t)
+    if k is None or not k.supports_field:
+        return None
+    code = GAIN_CODES.get(type(field.gain))
+    if code is None or (not k.static and field.feedforward != "auto"):
+        return None
+    return k, code
+
+
 class OnePoint:
     """``field(x, t)`` for one point ``x (n,)``: the compiled call with every argument but
     the point and the time fixed once (a control loop's call, without the layers).
@@ -432,13 +445,11 @@ class OnePoint:
 def one_point(field, t: float):
     """The :class:`OnePoint` call of ``field``, or None where it does not apply (no
     kernel, one valid at a single time, a program kernel, an unsupported field)."""
-    k = kernel_for(field.curve, t)
-    if type(k) is not Kernel or k.t is not None or not k.supports_field:
+    found = _field_kernel(field, t)
+    if found is None or type(found[0]) is not Kernel or found[0].t is not None:
         return None
+    k, code = found
     gain = field.gain
-    code = GAIN_CODES.get(type(gain))
-    if code is None or (not k.static and field.feedforward != "auto"):
-        return None
     K = min(int(field.max_candidates), k.m)
     tail = (float(field.tie_tolerance), 0.0, float(field.v_r), int(code), float(gain.kf), bool(field.normalized),
             bool(field.reverse), field.on_fast_curve == "saturate")
@@ -448,13 +459,11 @@ def one_point(field, t: float):
 def psi(field, X, t: float):
     """``field(X, t)``'s values ``(N, n)`` compiled, or None: when :func:`evaluate` would
     return None, and where the numpy path must raise (it is then re-run to do so)."""
-    k = kernel_for(field.curve, t)
-    if k is None or not k.supports_field:
+    found = _field_kernel(field, t)
+    if found is None:
         return None
+    k, code = found
     gain = field.gain
-    code = GAIN_CODES.get(type(gain))
-    if code is None or (not k.static and field.feedforward != "auto"):
-        return None
     out, status = k.psi(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
                         field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates)
     return None if status else out
@@ -488,13 +497,11 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
     AssumptionError, DegenerateCurveError
         Exactly as the numpy path (which is re-run on the compiled closest points to raise).
     """
-    k = kernel_for(field.curve, t)
-    if k is None or not k.supports_field:
+    found = _field_kernel(field, t)
+    if found is None:
         return None
+    k, code = found
     gain = field.gain
-    code = GAIN_CODES.get(type(gain))
-    if code is None or (not k.static and field.feedforward != "auto"):
-        return None
     out, status = k.evaluate(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
                              field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates,
                              tie_atol, with_candidates)

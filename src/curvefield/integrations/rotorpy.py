@@ -57,11 +57,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_vector3
+from .._validate import as_bool, as_choice, as_finite_array, as_int, as_positive, as_vector3
 from ..errors import AssumptionError
 from ..field import VectorField
 from ..sim.quadrotor import QuadrotorController, QuadrotorParams, QuadrotorState
-from ..sim.result import SimulationResult
+from ..sim.result import SimulationResult, largest_after
 
 __all__ = [
     "INTERFACES",
@@ -599,11 +599,7 @@ class RotorPyResult(SimulationResult):
 
     def max_delta_u(self, after: float = 0.0) -> float:
         """``Delta_u`` estimated as the largest ``|Psi - v|`` at times ``t >= after``."""
-        after = as_nonnegative(after, "after")
-        sel = self.t >= after
-        if not sel.any():
-            raise ValueError(f"after must be at most the final time {self.t[-1]}, got {after}")
-        return float(np.max(self.delta_u_measured[sel]))
+        return largest_after(self.t, self.delta_u_measured, after)
 
 
 def _as_field(field) -> VectorField:

@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike
 from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_rng, as_time, as_vector3
 from ..errors import AssumptionError
 from ..field import VectorField
-from .result import SimulationResult
+from .result import SimulationResult, largest_after
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -738,11 +738,7 @@ class QuadrotorResult(SimulationResult):
 
     def max_delta_u(self, after: float = 0.0) -> float:
         """``Delta_u`` estimated as the largest ``|Psi - v|`` at times ``t >= after``."""
-        after = as_time(after, "after")
-        sel = self.t >= after
-        if not sel.any():
-            raise ValueError(f"after must be at most the final time {self.t[-1]}, got {after}")
-        return float(np.max(self.delta_u_measured[sel]))
+        return largest_after(self.t, self.delta_u_measured, after)
 
     def plot_controls(self, ax: Axes | None = None) -> Axes:
         """The control signals as in Fig. 10 (bottom): ``tau`` in black, ``omega`` in r, g, b."""

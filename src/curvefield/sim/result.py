@@ -7,10 +7,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._validate import as_time
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["SimulationResult", "STATUSES"]
+__all__ = ["SimulationResult", "STATUSES", "largest_after"]
 
 # What a run can end as. "success": ran to the final time; "end reached": the closest
 # point reached the final endpoint of an open curve; "infeasible": the task breaks an
@@ -64,3 +66,13 @@ class SimulationResult:
         ax.set_ylabel("distance to the curve")
         ax.legend()
         return ax
+
+
+def largest_after(t: np.ndarray, values: np.ndarray, after: float) -> float:
+    """The largest of ``values (T,)`` at the times ``t (T,) >= after``: ``Delta_u`` of
+    Prop. 3 estimated from a run's log of ``|Psi - v|``."""
+    after = as_time(after, "after")
+    sel = t >= after
+    if not sel.any():
+        raise ValueError(f"after must be at most the final time {t[-1]}, got {after}")
+    return float(np.max(values[sel]))
