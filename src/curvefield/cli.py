@@ -191,24 +191,25 @@ def _reproduce(args, argv) -> int:
     return 0 if res.ok else 1
 
 
+def _interruptible(name: str, run, args) -> int:
+    """``run(args)``, with Ctrl-C reported as the exit status 130."""
+    try:
+        return run(args)
+    except KeyboardInterrupt:
+        print(f"curvefield {name}: interrupted", file=sys.stderr)
+        return 130
+
+
 def _bench(args, argv) -> int:
     from . import bench
 
-    try:
-        return bench.run_from_args(args)
-    except KeyboardInterrupt:
-        print("curvefield bench: interrupted", file=sys.stderr)
-        return 130
+    return _interruptible("bench", bench.run_from_args, args)
 
 
 def _sweep(args, argv) -> int:
     from . import sweep
 
-    try:
-        return sweep.run_from_args(args)
-    except KeyboardInterrupt:
-        print("curvefield sweep: interrupted", file=sys.stderr)
-        return 130
+    return _interruptible("sweep", sweep.run_from_args, args)
 
 
 def _field(args, argv) -> int:
