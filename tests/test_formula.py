@@ -484,3 +484,20 @@ def test_an_expression_without_instruction_stays_on_numpy():
     exprs = {k: [sympy.Integer(e) if isinstance(e, int) else e for e in v] for k, v in exprs.items()}
     with pytest.raises(Unsupported, match="Abs"):
         assemble(exprs, s, t)
+
+
+def test_a_formula_out_of_its_domain_gives_nan_rows_not_garbage():
+    """Where every coarse sample is NaN no candidate exists: the compiled kernel itself
+    (below ProgramKernel's switch to numpy) writes NaN rows and a failing status instead
+    of reading candidate slots that were never filled."""
+    from curvefield._compiled import Kernel
+
+    c = from_formulas(["sqrt(2 - t)*cos(s)", "sin(s)", "0.1*t"])
+    k = _compiled.kernel_for(c, 3.0)
+    X = np.tile([1.0, 0.5, 0.0], (80, 1))  # a parallel batch and single rows
+    for rows in (X, X[:1]):
+        out = Kernel.project(k, rows, 3.0)
+        assert np.all(np.isnan(out["s"])) and np.all(np.isnan(out["distance"]))
+        assert not out["ambiguous"].any()
+        field, status = Kernel.evaluate(k, rows, 3.0, 3.0, 0, 1.0)
+        assert status != 0 and np.all(np.isnan(field["psi"]))

@@ -19,8 +19,8 @@ import math
 import numpy as np
 
 from ._jit import njit, prange
-from .curves import evaluate, time_factors, velocity
-from .projection import _STACK, REFINE_TOL, is_periodic, prepare, project_point, scratch
+from .curves import evaluate, velocity
+from .projection import _STACK, REFINE_TOL, batch_setup, project_point, scratch
 
 __all__ = ["GAIN_ARCTAN", "GAIN_RATIONAL", "STATUS_FAST", "STATUS_DEGENERATE", "components_point",
            "evaluate_batch"]
@@ -158,6 +158,10 @@ def _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, 
     n = X.shape[1]
     frow = F[i]
     brow = B[i]
+    if math.isnan(frow[0]):  # no closest point (see project_point): NaN parts, and a
+        frow[:] = np.nan      # failing status so that no caller returns them
+        brow[6 + K] = True
+        return
     dist, terminal, saturated, fast, degenerate = components_point(
         X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
         static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, 2 + 2 * n + 2 * K)
@@ -214,11 +218,9 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
         vanishing tangent: the caller must raise).
     """
     N = X.shape[0]
-    periodic = is_periodic(periods)
-    indexed = caps.shape[0] > 0 and not dynamic and not periodic
-    tf = time_factors(kind, params, t)
-    pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
-                                                     pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
+    periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq = batch_setup(
+        kind, dynamic, closed, params, knots, coef, offset, grid, pts, periods, spacing, scale, centre, bT, bsq, caps,
+        t)
     if chunks <= 1:
         for c in range(1):  # (an int64 c: the same specialization as below)
             _evaluate_rows(c, N, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,

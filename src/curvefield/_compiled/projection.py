@@ -869,6 +869,13 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
         nc, nn = _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
                                  d2buf, near, cidx, cd2, stack)
 
+    if nc == 0:
+        # No sampled distance compares (NaN samples: a formula out of its domain). Nothing
+        # to refine, and the candidate slots hold no index: NaN rows, which the caller
+        # hands to the numpy path (it raises CurveEvaluationError).
+        frow[:] = np.nan
+        brow[:] = False
+        return
     # ----- a continuum of closest points: three samples as close up to round-off -----
     flat = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
 
@@ -1012,6 +1019,20 @@ def is_periodic(periods):
     return False
 
 
+@njit(**_OPTS)
+def batch_setup(kind, dynamic, closed, params, knots, coef, offset, grid, pts, periods, spacing, scale, centre, bT,
+                bsq, caps, t):
+    """What every batch entry point (``project_batch``, ``field.evaluate_batch``) needs at
+    ``t``: ``(periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq)``; the index is
+    used where it was built (``caps`` not empty) for a static curve on R^n."""
+    periodic = is_periodic(periods)
+    indexed = caps.shape[0] > 0 and not dynamic and not periodic
+    tf = time_factors(kind, params, t)
+    pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
+                                                     pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
+    return periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq
+
+
 @njit(parallel=True, **_OPTS)
 def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts, periods,
                   s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K,
@@ -1057,11 +1078,9 @@ def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts,
         (see :func:`chunks_for`).
     """
     N = X.shape[0]
-    periodic = is_periodic(periods)
-    indexed = caps.shape[0] > 0 and not dynamic and not periodic
-    tf = time_factors(kind, params, t)
-    pts_t, spacing, scale, centre, bT, bsq = prepare(kind, dynamic, closed, params, knots, coef, offset, grid,
-                                                     pts, periods, periodic, spacing, scale, centre, bT, bsq, tf)
+    periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq = batch_setup(
+        kind, dynamic, closed, params, knots, coef, offset, grid, pts, periods, spacing, scale, centre, bT, bsq, caps,
+        t)
     if chunks <= 1:
         for c in range(1):  # (an int64 c: the same specialization as below)
             _project_rows(c, N, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
