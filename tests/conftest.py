@@ -16,6 +16,7 @@ CORE_MODULES = {
     "test_analysis.py",
     "test_letters.py",
     "test_properties.py",
+    "test_one_point.py",
 }
 
 

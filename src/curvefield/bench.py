@@ -635,7 +635,8 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
 
     def user_case():
         users_saddle("user_saddle", user_saddle(),
-                     "t = 10 s; a user's function: the coarse stage compiled, the refinement on numpy")
+                     "t = 10 s; a user's function: the coarse stage compiled, the refinement on numpy "
+                     "(one point per call: on Python floats, ~6 calls of the user's functions)")
 
     def formula_case():  # the user's route to the compiled kernels
         users_saddle("formula_saddle", formula_saddle(),

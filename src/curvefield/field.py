@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _compiled
+from ._one_point import PythonOnePoint, python_one_point
 from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
 from .errors import AssumptionError, DegenerateCurveError
@@ -160,7 +161,8 @@ class VectorField:
                 f"normalized={self.normalized}, reverse={self.reverse})")
 
     # ----- public API -----
-    _one_point: _compiled.OnePoint | Literal[False] | None = None  # None: not made yet; False: it does not apply
+    # None: not made yet; False: neither applies
+    _one_point: _compiled.OnePoint | PythonOnePoint | Literal[False] | None = None
 
     def __setattr__(self, name: str, value: object) -> None:
         super().__setattr__(name, value)
@@ -183,8 +185,8 @@ class VectorField:
         psi = _compiled.psi(self, X, t)  # the lean compiled path (None: unsupported, or it must raise)
         if psi is None:
             psi = self._sample(X, t, None)["psi"]
-        elif one is None:
-            self._one_point = _compiled.one_point(self, t) or False  # False: it does not apply
+        if one is None:  # False: neither applies
+            self._one_point = _compiled.one_point(self, t) or python_one_point(self, t) or False
         return np.array(psi).reshape(shape + (self.curve.dim,))
 
     def evaluate(self, x: ArrayLike, t: float = 0.0, prev: ArrayLike | None = None) -> FieldSample:

@@ -221,6 +221,13 @@ def _candidates(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: 
     return idx, valid, dmin, dmax, flat
 
 
+def coarse_stage(curve: Curve, X: np.ndarray, pts: np.ndarray, margin: float, K: int, flat_tol: float,
+                 compiled: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_candidates`, by ``_compiled.coarse_candidates`` when ``compiled`` and numba is there."""
+    coarse = _compiled.coarse_candidates(curve, X, pts, margin, K, flat_tol) if compiled else None
+    return _candidates(curve, X, pts, margin, K, flat_tol) if coarse is None else coarse
+
+
 def _flat_minimum(curve, X, pts, d2, lo_d, flat_tol):
     """Rows where three or more samples are within ``flat_tol`` of the nearest one.
 
@@ -357,10 +364,7 @@ def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 
     m = grid.shape[0]
     # Arcs between samples are a little longer than chords; ties up to tie_atol must be seen.
     margin = 1.25 * spacing + tie_atol
-    coarse = _compiled.coarse_candidates(curve, X, pts, margin, K, FLAT_TOL * scale) if compiled_coarse else None
-    if coarse is None:
-        coarse = _candidates(curve, X, pts, margin, K, FLAT_TOL * scale)
-    idx, valid, dmin, dmax, flat = coarse
+    idx, valid, dmin, dmax, flat = coarse_stage(curve, X, pts, margin, K, FLAT_TOL * scale, compiled_coarse)
     K = idx.shape[1]
 
     rows, slots = np.nonzero(valid)

@@ -52,6 +52,7 @@ __all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "one_point", 
            "gain_code", "GAIN_CODES"]
 
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
+_COARSE_TERMS = "_compiled_coarse_terms"  # the coarse stage's terms of a Python curve's samples (a cache)
 
 
 @functools.cache
@@ -148,7 +149,7 @@ class Kernel:
         self.indexed = bool(index) and can_index
         if self.indexed:
             self.caps, self.ranges = build_index(self.bT, self.bsq)
-            step_s = float(np.max(np.diff(self.grid)))  # = project_point's lazily measured step
+            step_s = float(np.max(np.diff(self.grid)))  # = project_points' lazily measured step
         else:
             self.caps, self.ranges = np.zeros((0, 2 * self.dim + 3)), np.zeros((0, 2), np.int64)
             step_s = -1.0
@@ -373,10 +374,16 @@ def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
         return None
     from .projection import chunks_for, coarse_batch, expanded_terms
 
-    periods = _periods_array(curve)
-    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    # The samples' terms are O(m) to make: memoized with the samples (a moving curve's
+    # samples at one time are one array, asked for by every query at that time).
+    memo = curve.__dict__.get(_COARSE_TERMS)
+    if memo is None or memo[0] is not pts:
+        periods = _periods_array(curve)
+        pts_c = np.ascontiguousarray(pts, dtype=np.float64)
+        memo = (pts, pts_c, periods) + tuple(expanded_terms(pts_c, bool(np.any(periods > 0.0))))
+        curve.__dict__[_COARSE_TERMS] = memo
+    _, pts, periods, centre, bT, bsq = memo
     X = np.ascontiguousarray(X, dtype=np.float64)
-    centre, bT, bsq = expanded_terms(pts, bool(np.any(periods > 0.0)))
     N = X.shape[0]
     K = min(int(K), pts.shape[0])
     idx = np.zeros((N, K), dtype=np.int64)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -30,7 +31,10 @@ def _checked(out: ArrayLike, s: np.ndarray, t: float, name: str, dim: int) -> np
         raise CurveEvaluationError(
             f"{name}(s, t) must return shape {expected} for s of shape {s.shape}, got {out.shape}"
         )
-    if not np.isfinite(out).all():
+    # A small output (a query's few points) is summed in Python floats, far cheaper than
+    # numpy's reduction; the sum is finite whenever every value is (or it overflowed: then
+    # the exact check decides).
+    if not (out.size <= 64 and math.isfinite(sum(out.ravel().tolist()))) and not np.isfinite(out).all():
         k = int(np.flatnonzero(~np.all(np.isfinite(out), axis=-1))[0])
         raise CurveEvaluationError(
             f"{name}(s, t) returned a non-finite value at s = {s[k]!r}, t = {t!r}"
