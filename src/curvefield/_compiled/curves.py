@@ -277,7 +277,7 @@ def wrap(v, period):
     return v
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def difference_norm2(x, p, periods, periodic):
     """``|x - p|^2`` with the torus wrap."""
     acc = 0.0

@@ -20,7 +20,7 @@ import numpy as np
 
 from ._jit import njit, prange
 from .curves import evaluate, velocity
-from .projection import _STACK, REFINE_TOL, batch_setup, project_point, scratch
+from .projection import _STACK, REFINE_TOL, batch_setup, project_points, scratch
 
 __all__ = ["GAIN_ARCTAN", "GAIN_RATIONAL", "STATUS_FAST", "STATUS_DEGENERATE", "components_point",
            "evaluate_batch"]
@@ -34,6 +34,7 @@ STATUS_DEGENERATE = 2  # some closest point has a vanishing tangent
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 _TWO_OVER_PI = 2.0 / np.pi
+_RUN = 64  # rows per call of project_points and field_rows in a batch
 
 
 @njit(**_OPTS)
@@ -66,7 +67,7 @@ def _positive_root(a, b, c):
     return 0.0
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, offset, closed, static,
                      s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, out, o):
     """The field's parts at one point with closest point ``s``, ``D = Dvec``.
@@ -152,24 +153,26 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
 
 
 @njit(**_OPTS)
-def _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
+def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
                normalized, reverse, saturate, work, F, B):
-    """The field's parts of row ``i``, whose closest point is already in ``F[i], B[i]``."""
+    """The field's parts of rows ``lo:hi``, whose closest points are already in ``F, B``
+    (one call per run of rows, as ``projection.project_points``)."""
     n = X.shape[1]
-    frow = F[i]
-    brow = B[i]
-    if math.isnan(frow[0]):  # no closest point (see project_point): NaN parts, and a
-        frow[:] = np.nan      # failing status so that no caller returns them
-        brow[6 + K] = True
-        return
-    dist, terminal, saturated, fast, degenerate = components_point(
-        X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
-        static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, 2 + 2 * n + 2 * K)
-    frow[1] = dist
-    brow[3 + K] = terminal
-    brow[4 + K] = saturated
-    brow[5 + K] = fast
-    brow[6 + K] = degenerate
+    for i in range(lo, hi):
+        frow = F[i]
+        brow = B[i]
+        if math.isnan(frow[0]):  # no closest point (see project_points): NaN parts, and a
+            frow[:] = np.nan      # failing status so that no caller returns them
+            brow[6 + K] = True
+            continue
+        dist, terminal, saturated, fast, degenerate = components_point(
+            X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
+            static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, 2 + 2 * n + 2 * K)
+        frow[1] = dist
+        brow[3 + K] = terminal
+        brow[4 + K] = saturated
+        brow[5 + K] = fast
+        brow[6 + K] = degenerate
 
 
 @njit(**_OPTS)
@@ -178,21 +181,20 @@ def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, off
                    indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate, F, B):
     """Rows ``lo:hi`` of a batch, with their own scratch; the coarse stage through the
     index when ``indexed`` (as ``projection._project_rows``)."""
-    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, X.shape[1])
-    if indexed:
-        index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
-        for i in range(lo, hi):
-            project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                          s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                          d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i], index)
-            _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain,
-                       kf, normalized, reverse, saturate, work, F, B)
-        return
-    for i in range(lo, hi):
-        project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                      s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                      d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i])
-        _field_row(i, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
+    scr = scratch(grid.shape[0], K, X.shape[1])
+    work = scr[9]
+    index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
+    for a in range(lo, hi, _RUN):  # closest points, then the field, a run of rows at a time (in cache)
+        b = min(a + _RUN, hi)
+        if indexed:
+            project_points(a, b, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods,
+                           periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                           scr, F, B, index)
+        else:
+            project_points(a, b, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods,
+                           periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                           scr, F, B, None)
+        field_rows(a, b, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
                    normalized, reverse, saturate, work, F, B)
 
 

@@ -11,7 +11,7 @@ stable sort of the refined candidates, ties, the continuum test and the endpoint
 
 For a static curve on R^n with many samples (``m >= INDEX_MIN_SAMPLES``), the coarse
 stage can go through an exact index instead of the scan (:func:`build_index`, the
-``index`` argument of :func:`project_point`): a hierarchy of capsules over runs of
+``index`` argument of :func:`project_points`): a hierarchy of capsules over runs of
 consecutive samples, searched by branch and bound with bounds that allow for the
 round-off of the expanded distances. It computes the scan's distances only where they
 can matter and gives the scan's results bit for bit, in time ~ log m per point plus
@@ -210,7 +210,7 @@ def _saddle_coarse(params, basis, tf, closed, pts_t):
     return spacing, max(scale, spacing), pT
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2):
     """Squared distances from ``x`` to all coarse samples into ``d2 (m,)``, as numpy's
     ``_squared_distances`` (expanded about the samples' mean on R^n, wrapped plain
@@ -295,7 +295,7 @@ def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, r
     return -acc
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2,
             s0, s1):
     """``projection.refine`` for one bracket ``[a, b]`` with ``g(a) = ga``, ``g(b) = gb``,
@@ -379,7 +379,7 @@ _STACK = 64
 
 
 def build_index(bT, bsq, leaf: int = INDEX_LEAF):
-    """The bounding hierarchy of :func:`project_point`'s ``index`` over static samples.
+    """The bounding hierarchy of :func:`project_points`'s ``index`` over static samples.
 
     Each node holds a run of consecutive samples ``[start, stop)`` and a capsule that
     contains them: the chord from the run's first to its last sample, and a radius, the
@@ -599,7 +599,7 @@ def _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound):
 @njit(**_OPTS)
 def _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
                     d2buf, near, cidx, cd2, stack):
-    """The scan's candidates and near samples (:func:`project_point`), through the index:
+    """The scan's candidates and near samples (:func:`project_points`), through the index:
     returns ``(nc, nn)``, fills ``cidx[:nc]``, ``near[:nn]`` exactly as the scan does.
 
     Samples are visited in increasing index (left child first), only in nodes that may
@@ -644,7 +644,7 @@ def _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, 
             d2buf[b] = _expanded_d2(asq, xa, bT, bsq, b)
         elif closed:
             d2buf[0] = _expanded_d2(asq, xa, bT, bsq, 0)
-        for k in range(a, b):  # the scan's loop (project_point), on this run
+        for k in range(a, b):  # the scan's loop (project_points), on this run
             v = d2buf[k]
             if v > lim:
                 continue
@@ -711,7 +711,7 @@ def _index_exceeds(xa, asq, slack, sq_err, err, level, bT, bsq, caps, ranges, st
 # One point
 # --------------------------------------------------------------------------------------
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin, flat_tol, K, xa, d2buf, near,
                  cidx, cd2):
     """The coarse stage by a full scan (numpy's ``_candidates`` for one point).
@@ -770,7 +770,7 @@ def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, mar
     return lo2, nc, nn, math.sqrt(hi2)
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol):
     """numpy's ``_flat_minimum`` for one point: three or more of the samples ``near[:nn]``
     within ``flat_tol`` of the nearest, by exact distances."""
@@ -788,18 +788,26 @@ def _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol):
 
 
 @njit(**_OPTS)
-def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, periods, periodic,
-                  s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                  d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, frow, brow, index=None):
-    """Closest point of one query ``x (n,)``; writes one row of F and of B (see :func:`layout`).
+def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts, periods, periodic,
+                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                   scr, F, B, index):
+    """Closest points of the rows ``lo:hi`` of ``X``: for each query ``x = X[i] (n,)``, the
+    rows ``F[i]`` and ``B[i]`` (see :func:`layout`).
+
+    The loop over points is here, and everything a point calls is inlined into it: a call
+    of a compiled function counts a reference to each of its array arguments (an atomic
+    increment and decrement each), and when every point was a call of this function and
+    of its stages (about 60 references a point) they took a quarter of the letter U's
+    time per point. (The function itself is not inlined into its callers: a body this
+    large made LLVM's compilation five times longer.)
 
     ``tf`` are the curve's time factors (``curves.time_factors``), ``direct`` as in
     :func:`coarse_distances` (True for a time-varying formula). ``K`` is the number of
-    candidate slots (already ``min(max_candidates, m)``). The arguments after
-    ``tie_atol`` are scratch: ``d2buf (m,)``, ``near (m,)`` int64, ``cidx (K,)`` int64,
+    candidate slots (already ``min(max_candidates, m)``). ``scr`` is the scratch of
+    :func:`scratch`: ``d2buf (m,)``, ``near (m,)`` int64, ``cidx (K,)`` int64,
     ``cd2, cs, cd (K,)``, ``perm (K,)`` int64, ``cD, cR (K, n)``, ``work (4, n)``.
 
-    ``index``: omitted (None), the coarse stage scans all ``m`` samples. Or, for a static
+    ``index``: None, the coarse stage scans all ``m`` samples. Or, for a static
     curve on R^n only (``periodic`` and ``direct`` False), the tuple
     ``(caps, ranges, step_s, stack, bound)``: :func:`build_index` of ``bT, bsq``, the
     largest grid interval ``max(diff(grid))``, and int64 / float64 scratch of ``_STACK``
@@ -838,8 +846,9 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     the curve (``|a|`` >> its size) the slack is wider and more nodes are visited; the
     result is unchanged.
     """
+    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scr
     m = grid.shape[0]
-    n = x.shape[0]
+    n = X.shape[1]
     L = s1 - s0
     r = work[1]
     d1 = work[2]
@@ -847,131 +856,135 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
     margin = 1.25 * spacing + tie_atol
     flat_tol = FLAT_TOL * scale
 
-    if index is None:
-        step_s = -1.0  # the largest grid interval, measured only when a tie needs it
-        lo2, nc, nn, dmax = _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin,
-                                         flat_tol, K, work[0], d2buf, near, cidx, cd2)
-    else:
-        # ----- coarse stage through the index (see the notes): the same nc, nn, cidx, near -----
-        caps, ranges, step_s, stack, bound = index
-        xa = work[0]
-        asq = 0.0
-        for j in range(n):  # as coarse_distances
-            v = x[j] - centre[j]
-            xa[j] = v
-            asq += v * v
-        # the round-off slack of the bounds, with r = |a| + max |b| over all samples
-        err = 4.0 * (n + 4) * EPS
-        r_all = math.sqrt(asq) + caps[0, 2 * n + 2]
-        sq_err = err * r_all * r_all
-        slack = 4.0 * err * r_all
-        lo2 = _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound)
-        nc, nn = _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
-                                 d2buf, near, cidx, cd2, stack)
-
-    if nc == 0:
-        # No sampled distance compares (NaN samples: a formula out of its domain). Nothing
-        # to refine, and the candidate slots hold no index: NaN rows, which the caller
-        # hands to the numpy path (it raises CurveEvaluationError).
-        frow[:] = np.nan
-        brow[:] = False
-        return
-    # ----- a continuum of closest points: three samples as close up to round-off -----
-    flat = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
-
-    # ----- refinement of each candidate on its bracket -----
-    tol = REFINE_TOL * L
-    for q in range(nc):
-        k = cidx[q]
-        sk = grid[k]
-        g_k = _g(x, sk, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
-        if g_k <= 0.0:  # the minimum lies right of the sample
-            if closed:
-                hi = grid[k + 1] if k < m - 1 else grid[0] + L
-            else:
-                hi = grid[k + 1] if k < m - 1 else grid[m - 1]
-            g_hi = _g(x, hi, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
-            a, b, ga, gb = sk, hi, g_k, g_hi
+    for i in range(lo, hi):  # the loop is here: a call counts a reference to each array argument
+        x = X[i]
+        frow = F[i]
+        brow = B[i]
+        if index is None:
+            step_s = -1.0  # the largest grid interval, measured only when a tie needs it
+            lo2, nc, nn, dmax = _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin,
+                                             flat_tol, K, work[0], d2buf, near, cidx, cd2)
         else:
-            if closed:
-                lo = grid[k - 1] if k > 0 else grid[m - 1] - L
-            else:
-                lo = grid[k - 1] if k > 0 else grid[0]
-            g_lo = _g(x, lo, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
-            a, b, ga, gb = lo, sk, g_lo, g_k
-        sq = _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic,
-                     r, d1, d2, s0, s1)
-        sq = _wrap_s(sq, s0, s1, closed)
-        # D = x - r(s) to the nearest replica, kept with r for the best and the ties
-        evaluate(kind, params, knots, coef, offset, closed, sq, tf, cR[q], d1, d2)
-        acc = 0.0
-        for j in range(n):
-            D = x[j] - cR[q, j]
-            if periodic:
-                D = wrap(D, periods[j])
-            cD[q, j] = D
-            acc += D * D
-        dq = math.sqrt(acc)
-        # stable insertion sort by distance
-        pos = q
-        while pos > 0 and cd[pos - 1] > dq:
-            cd[pos] = cd[pos - 1]
-            cs[pos] = cs[pos - 1]
-            perm[pos] = perm[pos - 1]
-            pos -= 1
-        cd[pos] = dq
-        cs[pos] = sq
-        perm[pos] = q
+            # ----- coarse stage through the index (see the notes): the same nc, nn, cidx, near -----
+            caps, ranges, step_s, stack, bound = index
+            xa = work[0]
+            asq = 0.0
+            for j in range(n):  # as coarse_distances
+                v = x[j] - centre[j]
+                xa[j] = v
+                asq += v * v
+            # the round-off slack of the bounds, with r = |a| + max |b| over all samples
+            err = 4.0 * (n + 4) * EPS
+            r_all = math.sqrt(asq) + caps[0, 2 * n + 2]
+            sq_err = err * r_all * r_all
+            slack = 4.0 * err * r_all
+            lo2 = _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound)
+            nc, nn = _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
+                                     d2buf, near, cidx, cd2, stack)
 
-    s_best = cs[0]
-    o_cs = 2 + 2 * n
-    o_cd = o_cs + K
-    for q in range(K):
-        if q < nc:
-            frow[o_cs + q] = cs[q]
-            frow[o_cd + q] = cd[q]
-        else:
-            frow[o_cs + q] = s_best
-            frow[o_cd + q] = cd[0]
+        if nc == 0:
+            # No sampled distance compares (NaN samples: a formula out of its domain). Nothing
+            # to refine, and the candidate slots hold no index: NaN rows, which the caller
+            # hands to the numpy path (it raises CurveEvaluationError).
+            frow[:] = np.nan
+            brow[:] = False
+            continue
+        # ----- a continuum of closest points: three samples as close up to round-off -----
+        flat = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
 
-    # ----- the best candidate, ties, continuum, endpoints -----
-    b0 = perm[0]
-    d_best = cd[0]
-    frow[0] = s_best
-    frow[1] = d_best
-    for j in range(n):
-        frow[2 + j] = x[j] - cD[b0, j]
-        frow[2 + n + j] = cD[b0, j]
-    level_tie = d_best + max(tie_tolerance * scale + 8.0 * EPS * d_best, tie_atol)
-    any_tied = False
-    brow[3] = True
-    for q in range(1, K):
-        tq = False
-        if q < nc and cd[q] <= level_tie:
-            tq = math.sqrt(difference_norm2(cR[perm[q]], cR[b0], periods, periodic)) > spacing
-            if not tq:  # two branches through the same point: same point, far in s
-                if step_s < 0.0:
-                    step_s = 0.0
-                    for k in range(m - 1):
-                        step_s = max(step_s, grid[k + 1] - grid[k])
-                ds = abs(cs[q] - cs[0])
+        # ----- refinement of each candidate on its bracket -----
+        tol = REFINE_TOL * L
+        for q in range(nc):
+            k = cidx[q]
+            sk = grid[k]
+            g_k = _g(x, sk, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+            if g_k <= 0.0:  # the minimum lies right of the sample
                 if closed:
-                    ds = min(ds, L - ds)
-                tq = ds > 2.0 * step_s
-        brow[3 + q] = tq
-        any_tied = any_tied or tq
-    if index is None:
-        continuum = (closed and dmax <= level_tie) or flat
-    else:  # the same test: dmax <= level_tie unless some sample is beyond
-        continuum = flat or (closed and not _index_exceeds(xa, asq, slack, sq_err, err, level_tie, bT, bsq, caps,
-                                                           ranges, stack))
-    ends = False
-    if not closed:
-        eps = 4.0 * REFINE_TOL * L
-        ends = (s_best - s0 <= eps) or (s1 - s_best <= eps)
-    brow[0] = any_tied or continuum
-    brow[1] = ends
-    brow[2] = continuum
+                    hi = grid[k + 1] if k < m - 1 else grid[0] + L
+                else:
+                    hi = grid[k + 1] if k < m - 1 else grid[m - 1]
+                g_hi = _g(x, hi, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+                a, b, ga, gb = sk, hi, g_k, g_hi
+            else:
+                if closed:
+                    lo = grid[k - 1] if k > 0 else grid[m - 1] - L
+                else:
+                    lo = grid[k - 1] if k > 0 else grid[0]
+                g_lo = _g(x, lo, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+                a, b, ga, gb = lo, sk, g_lo, g_k
+            sq = _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic,
+                         r, d1, d2, s0, s1)
+            sq = _wrap_s(sq, s0, s1, closed)
+            # D = x - r(s) to the nearest replica, kept with r for the best and the ties
+            evaluate(kind, params, knots, coef, offset, closed, sq, tf, cR[q], d1, d2)
+            acc = 0.0
+            for j in range(n):
+                D = x[j] - cR[q, j]
+                if periodic:
+                    D = wrap(D, periods[j])
+                cD[q, j] = D
+                acc += D * D
+            dq = math.sqrt(acc)
+            # stable insertion sort by distance
+            pos = q
+            while pos > 0 and cd[pos - 1] > dq:
+                cd[pos] = cd[pos - 1]
+                cs[pos] = cs[pos - 1]
+                perm[pos] = perm[pos - 1]
+                pos -= 1
+            cd[pos] = dq
+            cs[pos] = sq
+            perm[pos] = q
+
+        s_best = cs[0]
+        o_cs = 2 + 2 * n
+        o_cd = o_cs + K
+        for q in range(K):
+            if q < nc:
+                frow[o_cs + q] = cs[q]
+                frow[o_cd + q] = cd[q]
+            else:
+                frow[o_cs + q] = s_best
+                frow[o_cd + q] = cd[0]
+
+        # ----- the best candidate, ties, continuum, endpoints -----
+        b0 = perm[0]
+        d_best = cd[0]
+        frow[0] = s_best
+        frow[1] = d_best
+        for j in range(n):
+            frow[2 + j] = x[j] - cD[b0, j]
+            frow[2 + n + j] = cD[b0, j]
+        level_tie = d_best + max(tie_tolerance * scale + 8.0 * EPS * d_best, tie_atol)
+        any_tied = False
+        brow[3] = True
+        for q in range(1, K):
+            tq = False
+            if q < nc and cd[q] <= level_tie:
+                tq = math.sqrt(difference_norm2(cR[perm[q]], cR[b0], periods, periodic)) > spacing
+                if not tq:  # two branches through the same point: same point, far in s
+                    if step_s < 0.0:
+                        step_s = 0.0
+                        for k in range(m - 1):
+                            step_s = max(step_s, grid[k + 1] - grid[k])
+                    ds = abs(cs[q] - cs[0])
+                    if closed:
+                        ds = min(ds, L - ds)
+                    tq = ds > 2.0 * step_s
+            brow[3 + q] = tq
+            any_tied = any_tied or tq
+        if index is None:
+            continuum = (closed and dmax <= level_tie) or flat
+        else:  # the same test: dmax <= level_tie unless some sample is beyond
+            continuum = flat or (closed and not _index_exceeds(xa, asq, slack, sq_err, err, level_tie, bT, bsq, caps,
+                                                               ranges, stack))
+        ends = False
+        if not closed:
+            eps = 4.0 * REFINE_TOL * L
+            ends = (s_best - s0 <= eps) or (s1 - s_best <= eps)
+        brow[0] = any_tied or continuum
+        brow[1] = ends
+        brow[2] = continuum
 
 
 # --------------------------------------------------------------------------------------
@@ -980,7 +993,7 @@ def project_point(x, tf, kind, closed, params, knots, coef, offset, grid, pts, p
 
 @njit(**_OPTS)
 def scratch(m, K, n):
-    """Per-thread scratch of :func:`project_point`, as views of two buffers."""
+    """Per-thread scratch of :func:`project_points`, as views of two buffers."""
     fb = np.empty(m + 3 * K + 2 * K * n + 4 * n)
     ib = np.empty(m + 2 * K, dtype=np.int64)
     o = m + 3 * K
@@ -996,18 +1009,16 @@ def _project_rows(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid
                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol, indexed, caps,
                   ranges, step_s, F, B):
     """Rows ``lo:hi`` of a batch, with their own scratch."""
-    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scratch(grid.shape[0], K, X.shape[1])
+    scr = scratch(grid.shape[0], K, X.shape[1])
     if indexed:
         index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
-        for i in range(lo, hi):
-            project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                          s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                          d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i], index)
+        project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                       s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                       scr, F, B, index)
         return
-    for i in range(lo, hi):
-        project_point(X[i], tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                      s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                      d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, F[i], B[i])
+    project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
+                   scr, F, B, None)
 
 
 @njit(**_OPTS)
