@@ -24,6 +24,8 @@ Invariants checked on every example:
   ``T* . D = 0``;
 - points on or 1e-9 from the curve are in U (not ``ambiguous``);
 - the jacobian is finite;
+- ``field(x, t)`` one point per call equals the batch's field (the one-point calls, compiled
+  or on Python floats, against the batch path);
 - ``ambiguous`` is set within 1e-9 of the known singular sets (Def. 2: the centre of a
   circle, the segment ``|x| < (a^2 - b^2)/a`` of an ellipse's major axis, and their
   products with the normal space in R^n) and not set farther than 1e-3 from them.
@@ -533,6 +535,15 @@ def check_case(case, t, qseed, moving=True):
     # 7. The jacobian is finite.
     J, dJ = field.jacobian(X[mid], t)
     assert np.all(np.isfinite(J)) and np.all(np.isfinite(dJ)), f"{where} non-finite jacobian"
+
+    # 8. One point per call (a control loop's call: the compiled one-point call, or for a
+    # user's functions the one on Python floats) gives the batch's field. They differ by the
+    # refinement's tolerance, the rounding of x (atol: far points, which a torus wraps to
+    # O(1) distances) and, with finite-difference derivatives, by r''s noise.
+    one = np.array([field(x, t) for x in X])
+    gap = np.linalg.norm(one - e.psi, axis=1)
+    assert np.all(gap <= (1e-11 + 4.0 * tan_err + atol / case.scale) * case.v_r), \
+        f"{where} one point per call: {gap}"
 
 
 SEEDS = st.integers(0, 2**32 - 1)
