@@ -746,27 +746,9 @@ def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, mar
         # the first smallest sample is always a candidate (numpy's argmin; see the notes)
         if best < 0 and v == lo2:
             best = k
-            is_min = True
-        elif v > level:
+        elif v > level or not _is_local_min(d2buf, k, m, closed, v):
             continue
-        else:
-            is_min = _is_local_min(d2buf, k, m, closed, v)
-        if not is_min:
-            continue
-        # stable insertion by (d2, index)
-        pos = nc
-        while pos > 0 and cd2[pos - 1] > v:
-            pos -= 1
-        if pos >= K:
-            continue
-        top = nc if nc < K else K - 1
-        for q in range(top, pos, -1):
-            cd2[q] = cd2[q - 1]
-            cidx[q] = cidx[q - 1]
-        cd2[pos] = v
-        cidx[pos] = k
-        if nc < K:
-            nc += 1
+        nc = _keep_smallest(v, k, nc, K, cd2, cidx)
     return lo2, nc, nn, math.sqrt(hi2)
 
 
