@@ -262,9 +262,12 @@ def assemble(exprs, s, t, static=False) -> np.ndarray:
     Unsupported
         If an expression holds an operation the machine has no instruction for.
     """
+    from sympy.core.parameters import distribute
+
     best = None
     for use_cse in (True, False):
-        params = _assemble(exprs, s, t, use_cse)
+        with distribute(False):  # keep c*(t - t0) as written (curves.formula._as_written)
+            params = _assemble(exprs, s, t, use_cse)
         cost = int(params[H_GEOM + 1] + params[H_VEL + 1]) + (0 if static else 8 * int(params[H_COARSE + 1]))
         if best is None or cost < best[0]:
             best = (cost, params)

@@ -126,6 +126,20 @@ def _sympy():
     return sympy
 
 
+def _as_written():
+    """sympy's context in which a number times a sum stays as written: ``3*(t - t0)``.
+
+    By default sympy distributes it, ``3*t - 5100000000`` for ``t0 = 1.7e9``, and at a
+    robot's clock ``3*t`` rounds to 1e-6 s where ``t - t0`` is exact: the curve's phase,
+    and the time differences of the field, would be noise. Expressions are built, and
+    their derivatives taken, in this context.
+    """
+    _sympy()
+    from sympy.core.parameters import distribute
+
+    return distribute(False)
+
+
 # --------------------------------------------------------------------------------------
 # Parsing: text -> syntax tree -> sympy expression
 # --------------------------------------------------------------------------------------
@@ -347,6 +361,8 @@ def parse(text: str, *, params: Mapping[str, float] | None = None, coordinate: s
     --------
     >>> parse("c*cos(2*s) + t", params={"c": 0.5})
     t + cos(2*s)/2
+    >>> parse("3*(t - t0)", params={"t0": 1.7e9})  # as written (exact at a robot's clock)
+    3*(t - 1700000000)
     """
     if not isinstance(text, str):
         raise TypeError(f"the formula for {coordinate or 'a coordinate'} must be a string, got {type(text).__name__}")
@@ -358,7 +374,8 @@ def parse(text: str, *, params: Mapping[str, float] | None = None, coordinate: s
         raise FormulaError(f"the formula is too long ({len(flat)} characters, at most {MAX_LENGTH})",
                            coordinate=coordinate)
     try:
-        return _Reader(flat, _names(p), not constant, coordinate).read()
+        with _as_written():
+            return _Reader(flat, _names(p), not constant, coordinate).read()
     except RecursionError:
         raise FormulaError("the formula is nested too deeply", coordinate=coordinate, text=flat) from None
 
@@ -554,14 +571,15 @@ def build(coords: Sequence[str] | Mapping[str, str], *, params: Mapping[str, flo
             r.append(parse(text, params=p, coordinate=cname))
         except FormulaError as exc:
             raise exc.located(**where.get(cname, {})) from None
-    exprs = {"r": r, "r_s": [sp.diff(e, s) for e in r]}
-    exprs["r_ss"] = [sp.diff(e, s) for e in exprs["r_s"]]
-    exprs["r_t"] = [sp.diff(e, t) for e in r]
-    exprs["r_st"] = [sp.diff(e, s) for e in exprs["r_t"]]
-    memo: dict[sympy.Expr, sympy.Expr] = {}
-    exprs = {k: [_numeric_constants(e, memo) for e in v] for k, v in exprs.items()}
-    return FormulaCurve(names, texts, p, exprs, s_range=(lo, hi), closed=closed, periods=wraps, samples=samples,
-                        name=name)
+    with _as_written():  # the derivatives and the generated code keep c*(t - t0) grouped
+        exprs = {"r": r, "r_s": [sp.diff(e, s) for e in r]}
+        exprs["r_ss"] = [sp.diff(e, s) for e in exprs["r_s"]]
+        exprs["r_t"] = [sp.diff(e, t) for e in r]
+        exprs["r_st"] = [sp.diff(e, s) for e in exprs["r_t"]]
+        memo: dict[sympy.Expr, sympy.Expr] = {}
+        exprs = {k: [_numeric_constants(e, memo) for e in v] for k, v in exprs.items()}
+        return FormulaCurve(names, texts, p, exprs, s_range=(lo, hi), closed=closed, periods=wraps,
+                            samples=samples, name=name)
 
 
 def from_formulas(coords: Sequence[str] | Mapping[str, str], *, params: Mapping[str, float] | None = None,
