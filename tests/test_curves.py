@@ -215,7 +215,7 @@ def test_fd_second_derivative_documented_accuracy():
 
 
 def test_fd_time_derivative_accuracy():
-    """dr/dt by central differences with step k = cbrt(eps) max(1, |t|).
+    """dr/dt by central differences with step k = 2^-17 s (cbrt(eps) to a power of two, absolute in t).
 
     r(s, t) = [cos s + sin(0.3 t), sin s + 0.5 t]: dr/dt = [0.3 cos(0.3 t), 0.5]; truncation
     k^2/6 max|r_ttt| (= 0.027) plus rounding eps max|r| / k.
@@ -224,7 +224,7 @@ def test_fd_time_derivative_accuracy():
                         (0.0, TWO_PI))
     assert not c.is_static
     for t in [0.0, 3.7, -12.0, 1000.0]:
-        k = np.cbrt(EPS) * max(1.0, abs(t))
+        k = 2.0**-17
         exact = np.broadcast_to([0.3 * np.cos(0.3 * t), 0.5], (S_DENSE.size, 2))
         bound = k**2 / 6 * 0.027 + 4 * EPS * (2.0 + 0.5 * abs(t)) / k
         assert np.abs(c.time_derivative(S_DENSE, t) - exact).max() <= bound, t

@@ -337,10 +337,10 @@ def test_circle_closed_form_rational_gain_3d():
 
 FF_VARIANTS = [
     ("analytic-dr_dt", MOVING, "auto", 1e-10),  # exact dr/dt, ~1e-11 error in T*
-    # dr/dt by central differences with step cbrt(eps) max(1, |t|): exact for a linear
+    # dr/dt by central differences with step 2^-17 s (~cbrt(eps)): exact for a linear
     # motion up to rounding eps |r| / cbrt(eps) ~ 1e-10; dr/ds likewise.
     ("fd-dr_dt", MOVING_FD, "auto", 1e-9),
-    # Sec. VI-A re-solve at t +- 1e-4: closest points carry ~1e-12 noise, divided by 2e-4.
+    # Sec. VI-A re-solve at t +- 2^-13: closest points carry ~1e-12 noise, divided by 2.4e-4.
     ("resolve", MOVING, "resolve", 1e-7),
     ("resolve-fd", MOVING_FD, "resolve", 1e-7),
     # 400-point periodic cubic spline of a circle: tangent error ~ R (2 pi/400)^3 / 24 ~ 3e-7,

@@ -326,9 +326,10 @@ def approachability(field: VectorField, x_P: ArrayLike, t: float = 0.0) -> Appro
     """
     if not isinstance(field, VectorField):
         raise TypeError(f"field must be a VectorField, got {type(field).__name__}")
+    t = field.curve_time(t)
     K = singular_constant(field.curve, x_P, t, tolerance=max(field.tie_tolerance, 1e-8))
     x = as_points(x_P, field.curve.dim, "x_P")
-    D = float(project(field.curve, x[None], as_time(t))["distance"][0])
+    D = float(project(field.curve, x[None], t)["distance"][0])
     G = float(field.gain.G(D))
     thr = unapproachability_threshold(K)
     return Approachability(K=K, threshold=thr, G=G, distance=D, unapproachable=bool(G > thr))

@@ -125,7 +125,7 @@ def _limits(result, field, times, radius):
     """Fixed axis limits holding the path and the curve (and its tube) at every frame time."""
     clouds = [np.asarray(result.x)]
     for t in (times[:1] if field.curve.is_static else times):
-        clouds.append(_curve_points(field.curve, float(t)))
+        clouds.append(_curve_points(field.curve, field.curve_time(float(t))))
     P = np.concatenate(clouds)
     lo, hi = P.min(axis=0), P.max(axis=0)
     pad = (radius or 0.0) + 0.05 * float(np.max(hi - lo)) + 1e-9
@@ -177,7 +177,7 @@ class _Scene:
         self.title = ax.set_title("")
 
     def show(self, k: int):
-        t = float(self.t[k])
+        t = self.field.curve_time(float(self.t[k]))  # the curve's own time (VectorField.t_origin)
         c = _curve_points(self.field.curve, t)
         first = max(0, k + 1 - self.trail) if self.trail is not None else 0
         p = self.x[first:k + 1]
@@ -200,7 +200,7 @@ class _Scene:
                                                          antialiased=False, shade=True, zorder=1)
                 self.tube_time = t
         tube = f", tube {self.radius:.3g}" if self.radius else ""
-        self.title.set_text(f"t = {t:.2f} s, D = {self.D[k]:.3g}{tube}")
+        self.title.set_text(f"t = {float(self.t[k]):.2f} s, D = {self.D[k]:.3g}{tube}")
 
 
 @functools.cache

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from . import _compiled
 from ._one_point import PythonOnePoint, python_one_point
 from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
-from .curves.base import Curve
+from .curves.base import Curve, central_times
 from .errors import AssumptionError, DegenerateCurveError
 from .gains import Gain, GainLike, as_gain
 from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, project_numpy, refine
@@ -115,9 +115,20 @@ class VectorField:
         without a time parametrization. 'resolve': Sec. VI-A's method, the closest point
         solved again at ``t +- time_step`` on the same branch, central differences.
     time_step : float
-        Step of the time differences ('resolve' and ``jacobian``'s ``dPsi/dt``), seconds.
+        Step of the time differences ('resolve' and ``jacobian``'s ``dPsi/dt``), seconds:
+        absolute in ``t``, each difference divided by the step actually taken between
+        the rounded times ``t +- time_step``. The default, ``2^-13`` s (1.2e-4 s), is a
+        power of two: ``t +- time_step`` are exact floats at every clock below 2^40 s,
+        so the differences are the same at ``t = 0`` and at a Unix clock.
     max_candidates : int
         Candidates kept by the global coarse stage.
+    t_origin : float
+        The clock's reading at the curve's ``t = 0``, seconds. Every time given to the
+        field (``field(x, t)``, :meth:`evaluate`, :meth:`jacobian`, and through them
+        :class:`~curvefield.Guidance` and the simulators) is a clock time; the curve is
+        evaluated at ``t - t_origin`` (:meth:`curve_time`). A robot passes its ROS or
+        Unix clock (``~1.7e9`` s) unchanged to a curve written in a time from its start,
+        without the precision that formulas such as ``cos(omega t)`` lose at large ``t``.
 
     Notes
     -----
@@ -142,7 +153,7 @@ class VectorField:
 
     def __init__(self, curve: Curve, v_r: float, gain: GainLike, normalized: bool = True, reverse: bool = False, *,
                  on_fast_curve: str = "raise", tie_tolerance: float = 1e-8, feedforward: str = "auto",
-                 time_step: float = 1e-4, max_candidates: int = 8) -> None:
+                 time_step: float = 2.0**-13, max_candidates: int = 8, t_origin: float = 0.0) -> None:
         if not isinstance(curve, Curve):
             raise TypeError(f"curve must be a Curve (ParametricCurve, SampledCurve, ...), got {type(curve).__name__}")
         self.curve = curve
@@ -155,10 +166,17 @@ class VectorField:
         self.feedforward = as_choice(feedforward, "feedforward", _FEEDFORWARD)
         self.time_step = as_positive(time_step, "time_step")
         self.max_candidates = as_int(max_candidates, "max_candidates", minimum=1)
+        self.t_origin = as_time(t_origin, "t_origin")
 
     def __repr__(self) -> str:
+        origin = f", t_origin={self.t_origin!r}" if self.t_origin else ""
         return (f"VectorField({self.curve!r}, v_r={self.v_r}, gain={self.gain!r}, "
-                f"normalized={self.normalized}, reverse={self.reverse})")
+                f"normalized={self.normalized}, reverse={self.reverse}{origin})")
+
+    def curve_time(self, t: float) -> float:
+        """The curve's time ``t - t_origin`` at the clock time ``t`` (exact for ``t`` near
+        ``t_origin``), for code that evaluates ``field.curve`` itself at a clock time."""
+        return as_time(t) - self.t_origin
 
     # ----- public API -----
     # None: not made yet; False: neither applies
@@ -178,7 +196,7 @@ class VectorField:
         """The field ``Psi(x, t)``, an array of ``x``'s shape ``(..., n)``."""
         one = self._one_point
         if one and type(x) is np.ndarray and x.shape == (one.n,) and x.dtype == np.float64 and type(t) is float:
-            psi = one(x, t)  # a control loop's call: the same kernel call without the layers
+            psi = one(x, t - self.t_origin)  # a control loop's call: the same kernel call without the layers
             if psi is not None:
                 return psi
         X, t, shape = self._inputs(x, t)
@@ -234,15 +252,16 @@ class VectorField:
         if self.curve.is_static:
             dt = np.zeros_like(X)
         else:
-            h = self.time_step
-            both = self._sample(np.concatenate([X, X]), t, None, times=(t + h, t - h))["psi"]
-            dt = (both[: X.shape[0]] - both[X.shape[0]:]) / (2.0 * h)
+            plus, minus, step = central_times(t, self.time_step)
+            both = self._sample(np.concatenate([X, X]), t, None, times=(plus, minus))["psi"]
+            dt = (both[: X.shape[0]] - both[X.shape[0]:]) / step
         return J.reshape(shape + (n, n)), dt.reshape(shape + (n,))
 
     # ----- kernels -----
     def _inputs(self, x, t):
+        """Points ``(N, n)``, the curve's time and ``x``'s leading shape."""
         X = as_points(x, self.curve.dim, "x")
-        t = as_time(t)
+        t = as_time(t) - self.t_origin
         shape = X.shape[:-1]
         return X.reshape(-1, self.curve.dim), t, shape
 
@@ -369,10 +388,10 @@ class VectorField:
         coarse spacings on each side: a global re-solve could jump to another branch near
         the singular set, which is not the derivative of this branch.
         """
-        h = self.time_step
+        plus, minus, step = central_times(t, self.time_step)
         curve = self.curve
         pts = []
-        for tau in (t + h, t - h):
+        for tau in (plus, minus):
             grid, _ = curve._coarse(tau)
             w = 3.0 * float(np.max(np.diff(grid)))
             a, b = s - w, s + w
@@ -380,7 +399,7 @@ class VectorField:
                 a, b = np.maximum(a, curve.s_range[0]), np.minimum(b, curve.s_range[1])
             st = refine(curve, X, tau, a, b)
             pts.append(X - curve.difference(X, curve._r(st, tau)))
-        return curve.difference(pts[0], pts[1]) / (2.0 * h)
+        return curve.difference(pts[0], pts[1]) / step
 
     def _normalize(self, psi_S, psi_T, t):
         N = psi_S.shape[0]

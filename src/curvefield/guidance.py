@@ -63,7 +63,9 @@ class Guidance:
     repeated ``t``, a second query in the same tick, is accepted). The stored command
     and ``s*`` describe the robot's recent past; a clock that jumps back (a replayed log,
     a restarted simulation) would make them describe the future, so it raises
-    ``ValueError``: call :meth:`reset` first.
+    ``ValueError``: call :meth:`reset` first. A robot's clock (ROS or Unix time) is
+    passed as it is: build the field with ``t_origin`` at the start of the curve's time
+    (:class:`~curvefield.VectorField`), so that the curve is evaluated at small times.
 
     A failed command (bad input, or :class:`~curvefield.errors.AssumptionError` where
     the curve outruns the robot) leaves the state as it was.

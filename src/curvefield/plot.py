@@ -84,7 +84,7 @@ def plot_field_2d(field: VectorField, xlim, ylim, t: float = 0.0, arrows: int = 
     u = psi / np.linalg.norm(psi, axis=-1, keepdims=True)
     ax.quiver(G[..., 0], G[..., 1], u[..., 0], u[..., 1], color="tab:blue", angles="xy",
               scale_units="xy", scale=arrows / (0.75 * (xlim[1] - xlim[0])), width=0.003)
-    plot_curve(field.curve, t, ax=ax)
+    plot_curve(field.curve, field.curve_time(t), ax=ax)
     if paths is not None:
         P = integrate_paths(field, paths, path_duration, t0=t)
         for b in range(P.shape[1]):

@@ -10,6 +10,7 @@ take a 1-D float64 ``s`` and a float ``t`` and skip validation of the input.
 
 from __future__ import annotations
 
+import math
 import threading
 from abc import ABC, abstractmethod
 from collections import OrderedDict
@@ -21,16 +22,41 @@ from numpy.typing import ArrayLike
 
 from .._validate import as_finite_array, as_time
 
-__all__ = ["Curve", "wrap_difference", "TimeCache"]
+__all__ = ["Curve", "wrap_difference", "TimeCache", "central_times", "dyadic"]
 
 _T = TypeVar("_T")
 
-# Finite-difference steps, relative to the parameter range (s) or to max(1, |t|) (t):
-# cbrt(eps) balances truncation and rounding for first central differences (error
-# ~1e-10 relative for smooth curves), eps^(1/4) for second ones (~1e-7: a second
-# difference cannot do better than ~sqrt(eps) in double precision).
+# Finite-difference steps, relative to the parameter range (s) or to the curve's time
+# scale (t; absolute, never relative to |t|: a robot's clock reads ~1.7e9 s): cbrt(eps)
+# balances truncation and rounding for first central differences (error ~1e-10 relative
+# for smooth curves), eps^(1/4) for second ones (~1e-7: a second difference cannot do
+# better than ~sqrt(eps) in double precision).
 FD_STEP_FIRST = np.finfo(float).eps ** (1.0 / 3.0)
 FD_STEP_SECOND = np.finfo(float).eps ** 0.25
+
+
+def dyadic(h: float) -> float:
+    """The power of two nearest ``h > 0``: a time step that ``t + h`` adds exactly.
+
+    With a step of ``2^k`` s, ``t +- h`` are exact floats at every clock whose float
+    spacing is at most ``h`` (``|t| < 2^(53 + k)``): a curve delayed by ``t0``,
+    ``r0(s, t - t0)``, is then sampled at exactly ``tau +- h`` at ``t = t0 + tau``, the
+    times at which ``r0`` is sampled at ``tau``.
+    """
+    return 2.0 ** round(math.log2(h))
+
+
+def central_times(t: float, h: float) -> tuple[float, float, float]:
+    """``t + h``, ``t - h`` and the step actually taken between them, ``(t + h) - (t - h)``.
+
+    ``t +- h`` are rounded to floats: at a Unix clock (``t ~ 1.7e9`` s, floats 2.4e-7 s
+    apart) a step of 1e-4 s is off by up to 0.1 %, so a central difference is divided by
+    the step taken, not by ``2 h``. A step below 16 float spacings of ``t`` is raised to
+    that (a finer difference cannot be taken at that clock: see ``VectorField.t_origin``).
+    """
+    h = max(h, 16.0 * math.ulp(t))
+    plus, minus = t + h, t - h
+    return plus, minus, plus - minus
 
 
 def wrap_difference(diff: np.ndarray, periods: Iterable[float | None] | None) -> np.ndarray:

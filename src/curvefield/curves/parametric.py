@@ -8,9 +8,9 @@ from collections.abc import Callable, Iterable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import as_bool, as_finite_array, as_int, as_periods
+from .._validate import as_bool, as_finite_array, as_int, as_periods, as_positive
 from ..errors import CurveEvaluationError, DegenerateCurveError
-from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, TimeCache, wrap_difference
+from .base import FD_STEP_FIRST, FD_STEP_SECOND, Curve, TimeCache, central_times, dyadic, wrap_difference
 
 __all__ = ["ParametricCurve"]
 
@@ -60,10 +60,11 @@ class ParametricCurve(Curve):
     dr_ds, d2r_ds2, dr_dt : callable, optional
         Analytic derivatives with the signature of ``r``. When omitted they are taken by
         central differences: step ``cbrt(eps) (s1 - s0)`` for ``dr/ds`` and
-        ``cbrt(eps) max(1, |t|)`` for ``dr/dt`` (about 1e-10 relative accuracy for smooth
-        curves), ``eps^(1/4) (s1 - s0)`` for ``d2r/ds2`` (about 1e-7; it enters only the
-        refinement's Newton steps, which are safeguarded, and the jacobian). The function
-        must then be defined slightly outside ``s_range`` (most formulas are).
+        ``cbrt(eps) time_scale`` for ``dr/dt`` (about 1e-10 relative accuracy for smooth
+        curves), ``eps^(1/4) (s1 - s0)`` for ``d2r/ds2`` and ``eps^(1/4) time_scale`` in
+        ``t`` for ``d2r/(ds dt)`` (about 1e-7; they enter only the refinement's Newton
+        steps, which are safeguarded, and the jacobian). The function must then be
+        defined slightly outside ``s_range`` (most formulas are).
     periods : sequence, optional
         Torus periods ``(T_1, ..., T_n)``, ``None`` for a coordinate that does not wrap
         (Appendix). A closed curve on the torus may end at ``r(s0) + k T``.
@@ -77,6 +78,14 @@ class ParametricCurve(Curve):
         times spread over ``[-1e6, 1e6]`` (a function that ignores ``t`` returns identical
         arrays). A curve that moves only during a short window of time can look static
         to this probe: pass ``static=False`` for it.
+    time_scale : float
+        The time over which the curve moves appreciably, seconds (> 0; default 1 s). The
+        time differences of ``dr/dt`` and ``d2r/(ds dt)`` (when ``dr_dt`` is not given)
+        take steps proportional to it, rounded to a power of two (``2^-17 s`` and
+        ``2^-13 s`` by default), absolute in ``t``: the same at ``t = 0`` and at a
+        robot's clock (ROS or Unix time, ``t ~ 1.7e9`` s), where ``t +- step`` are exact
+        floats; each difference is divided by the step actually taken. Pass a smaller
+        value for a curve that changes within milliseconds.
 
     Raises
     ------
@@ -84,6 +93,15 @@ class ParametricCurve(Curve):
         If ``r`` (or a derivative) returns the wrong shape or non-finite values.
     DegenerateCurveError
         If the curve has zero length, or ``closed=True`` but its ends do not meet.
+
+    Notes
+    -----
+    Large times: a formula such as ``cos(omega t)`` evaluated at ``t ~ 1.7e9`` loses
+    about ``eps |omega t|`` of its phase (1e-7 rad at ``omega t ~ 5e8``), so its time
+    differences are noisy however they are taken. Write the curve in a time measured
+    from a recent origin and give the field that origin,
+    ``VectorField(curve, ..., t_origin=t_start)``: the robot then passes its clock
+    unchanged and the curve sees ``t - t_start``, which is exact.
 
     Examples
     --------
@@ -108,6 +126,7 @@ class ParametricCurve(Curve):
         d2r_ds2: CurveFunction | None = None,
         samples: int = 1024,
         static: bool | None = None,
+        time_scale: float = 1.0,
     ) -> None:
         for name, f in (("r", r), ("dr_ds", dr_ds), ("dr_dt", dr_dt), ("d2r_ds2", d2r_ds2)):
             if f is not None and not callable(f):
@@ -120,6 +139,10 @@ class ParametricCurve(Curve):
         self.s_range = (float(rng[0]), float(rng[1]))
         self.closed = as_bool(closed, "closed")
         self.samples = as_int(samples, "samples", minimum=8)
+        self.time_scale = as_positive(time_scale, "time_scale")
+        # powers of two: t +- k are exact floats, at t = 0 as at a robot's clock
+        self._step_t = dyadic(FD_STEP_FIRST * self.time_scale)
+        self._step_st = dyadic(FD_STEP_SECOND * self.time_scale)
         self._f, self._f_s, self._f_t, self._f_ss = r, dr_ds, dr_dt, d2r_ds2
 
         grid = self._grid()
@@ -205,16 +228,13 @@ class ParametricCurve(Curve):
         m = s.shape[0]
         return p, d, (both[:m] - 2.0 * p + both[m:]) / (h * h)
 
-    def _time_step(self, t: float) -> float:
-        return FD_STEP_FIRST * max(1.0, abs(t))
-
     def _r_dt(self, s, t):
         if self.is_static:
             return np.zeros((s.shape[0], self.dim))
         if self._f_t is not None:
             return self._check(self._f_t(s, t), s, t, "dr_dt")
-        k = self._time_step(t)
-        return (self._f_eval(s, t + k) - self._f_eval(s, t - k)) / (2.0 * k)
+        plus, minus, step = central_times(t, self._step_t)
+        return (self._f_eval(s, plus) - self._f_eval(s, minus)) / step
 
     def _r_dst(self, s, t):
         if self.is_static:
@@ -225,12 +245,12 @@ class ParametricCurve(Curve):
             both = self._check(self._f_t(ss, t), ss, t, "dr_dt")
             m = s.shape[0]
             return (both[:m] - both[m:]) / (2.0 * h)
-        k = FD_STEP_SECOND * max(1.0, abs(t))
+        t_plus, t_minus, step = central_times(t, self._step_st)
         m = s.shape[0]
         ss = np.concatenate([s + h, s - h])
-        plus = self._f_eval(ss, t + k)
-        minus = self._f_eval(ss, t - k)
-        return ((plus[:m] - plus[m:]) - (minus[:m] - minus[m:])) / (4.0 * h * k)
+        plus = self._f_eval(ss, t_plus)
+        minus = self._f_eval(ss, t_minus)
+        return ((plus[:m] - plus[m:]) - (minus[:m] - minus[m:])) / (2.0 * h * step)
 
     def _coarse(self, t):
         if self._static_coarse is not None:

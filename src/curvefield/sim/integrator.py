@@ -265,11 +265,12 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
     elif field.curve.is_static:
         v_m = 0.0
     else:
-        v_m = analysis.local_speed(field.curve, np.linspace(t0, t0 + duration, _VM_TIMES))
+        start = field.curve_time(t0)  # the curve's own time (VectorField.t_origin)
+        v_m = analysis.local_speed(field.curve, np.linspace(start, start + duration, _VM_TIMES))
 
     times, N = _time_grid(t0, duration, dt, max_steps)
-    scale = max(1.0, float(np.max(np.abs(X0))), float(np.max(np.abs(field.curve._coarse(t0)[1]))),
-                field.v_r * duration)
+    coarse = field.curve._coarse(field.curve_time(t0))[1]
+    scale = max(1.0, float(np.max(np.abs(X0))), float(np.max(np.abs(coarse))), field.v_r * duration)
     limit = _HUGE * scale
     if method == "rk4":
         runs = _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit)
@@ -289,9 +290,9 @@ def _step_too_coarse(field, t0: float, dt: float) -> str | None:
     fixed step longer than the radius of a bend jumps across it and the robot jitters at
     a distance of the order of the step instead of converging.
     """
-    curve = field.curve
-    grid, _ = curve._coarse(t0)
-    _, d1, d2 = curve._r_ds_dss(grid, t0)
+    curve, t = field.curve, field.curve_time(t0)
+    grid, _ = curve._coarse(t)
+    _, d1, d2 = curve._r_ds_dss(grid, t)
     speed2 = np.einsum("ij,ij->i", d1, d1)
     cross2 = np.maximum(speed2 * np.einsum("ij,ij->i", d2, d2) - np.einsum("ij,ij->i", d1, d2) ** 2, 0.0)
     kappa = np.sqrt(cross2) / np.maximum(speed2, np.finfo(float).tiny) ** 1.5

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._validate import as_choice, as_finite_array, as_int, as_nonnegative, as_positive, as_rng, as_time, as_vector3
+from ..curves.base import central_times
 from ..errors import AssumptionError
 from ..field import VectorField
 from .result import SimulationResult, largest_after
@@ -517,6 +518,9 @@ class QuadrotorController:
         The constant yaw reference, rad.
     fd_step : float
         Time step ``h`` of the central differences of the reference attitude (step 4), s.
+        The states are predicted over the steps actually taken between the rounded
+        times ``t +- h``, and the difference is divided by their span, so that the rate
+        is as accurate at a robot's clock (``t ~ 1.7e9`` s) as at ``t = 0``.
     feedforward : bool
         Include the feedforward body rate ``omega_d`` (step 4).
 
@@ -641,8 +645,10 @@ class QuadrotorController:
         h = self.fd_step
         gz = np.array([0.0, 0.0, g])
         if self.feedforward:
-            P = np.stack([p, p + h * v, p - h * v])
-            times = (t, t + h, t - h)
+            t_plus, t_minus, span = central_times(t, h)
+            h_plus, h_minus = t_plus - t, t - t_minus  # the rounded steps (exact differences)
+            P = np.stack([p, p + h_plus * v, p - h_minus * v])
+            times = (t, t_plus, t_minus)
         else:
             P = p[None, :]
             times = (t,)
@@ -659,9 +665,9 @@ class QuadrotorController:
 
         if self.feedforward:  # step 4
             acc = zb * (tau / m) - gz - (c / m) * v
-            R_plus, _ = self._attitude_from(accel_ref(1, v + h * acc), psi[1], R, g)
-            R_minus, _ = self._attitude_from(accel_ref(2, v - h * acc), psi[2], R, g)
-            w_world = _log_so3(R_plus @ R_minus.T) / (2.0 * h)
+            R_plus, _ = self._attitude_from(accel_ref(1, v + h_plus * acc), psi[1], R, g)
+            R_minus, _ = self._attitude_from(accel_ref(2, v - h_minus * acc), psi[2], R, g)
+            w_world = _log_so3(R_plus @ R_minus.T) / span
             omega_d = R.T @ w_world
         else:
             omega_d = np.zeros(3)
@@ -759,10 +765,10 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
                        controller: QuadrotorController = QuadrotorController(), dt: float = 0.025,
                        v0: ArrayLike | None = None, R0: ArrayLike | None = None, sigma_tau: float = 0.0,
                        sigma_omega: float = 0.0, seed: int | np.random.Generator | None = None,
-                       max_steps: int = 100_000) -> QuadrotorResult:
+                       max_steps: int = 100_000, t0: float = 0.0) -> QuadrotorResult:
     """Fly the quadrotor of eq. (56) along ``field`` (Sec. VI-D, Figs. 9-10).
 
-    At each sample ``t_k = k dt`` the controller computes ``(tau, omega)`` from the
+    At each sample ``t_k = t0 + k dt`` the controller computes ``(tau, omega)`` from the
     state; the inputs plus the disturbances ``delta_tau ~ N(0, sigma_tau)`` and
     ``delta_omega ~ N(0, sigma_omega)`` per axis (white, one draw per step, held over
     the step) drive :func:`quadrotor_step` to ``t_{k+1}``.
@@ -792,6 +798,9 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
         The disturbances are a deterministic function of an integer seed.
     max_steps : int
         Cap on the number of steps; a longer flight ends with status "step limit".
+    t0 : float
+        Initial time, s (a robot's clock may be passed: the steps of the model are
+        ``dt`` exactly, whatever the rounding of ``t0 + k dt``).
 
     Returns
     -------
@@ -804,7 +813,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
     ------
     AssumptionError
         If the field cannot be evaluated at the initial state (Assumption 3 fails at
-        ``t = 0``). Later failures of the field end the run as "infeasible".
+        ``t = t0``). Later failures of the field end the run as "infeasible".
 
     Notes
     -----
@@ -847,10 +856,12 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
     s_omega = as_nonnegative(sigma_omega, "sigma_omega")
     rng = as_rng(seed)
     cap = as_int(max_steps, "max_steps", minimum=1)
+    t0 = as_time(t0, "t0")
 
     n_needed = max(1, int(math.ceil(duration / dt - 1e-9)))
     n_steps = min(n_needed, cap)
-    times = np.minimum(np.arange(n_steps + 1) * dt, duration)
+    elapsed = np.minimum(np.arange(n_steps + 1) * dt, duration)
+    times = t0 + elapsed  # the field's times; the model steps by the exact differences of `elapsed`
     noise = rng.standard_normal((n_steps, 4)) * np.array([s_tau, s_omega, s_omega, s_omega])
 
     T = n_steps + 1
@@ -873,7 +884,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
     if n_needed > cap:
         status = "step limit"
         message = (f"stopped at the step cap max_steps = {cap} at t = {times[-1]:.6g} s "
-                   f"before the final time {duration:.6g} s")
+                   f"before the final time {t0 + duration:.6g} s")
     prev = None
     count = T
     for k in range(T):
@@ -906,7 +917,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
         rec["thrust_disturbance"][k] = d_tau
         rec["rate_disturbance"][k] = d_omega
         with np.errstate(over="ignore", invalid="ignore"):
-            p, v, R = _step(p, v, R, tau + d_tau, omega + d_omega, float(times[k + 1] - times[k]),
+            p, v, R = _step(p, v, R, tau + d_tau, omega + d_omega, float(elapsed[k + 1] - elapsed[k]),
                             prm.m, prm.g, prm.drag)
 
     if status == "success":
@@ -939,7 +950,7 @@ def _thrust_on_curve(field, prm, t, samples=64):
     """
     curve = field.curve
     s0, s1 = curve.s_range
-    pts = curve.evaluate(np.linspace(s0, s1, samples, endpoint=not curve.closed), t)
+    pts = curve.evaluate(np.linspace(s0, s1, samples, endpoint=not curve.closed), field.curve_time(t))
     psi = field.evaluate(pts, t).psi
     J, dpsi_dt = field.jacobian(pts, t)
     a = np.einsum("kij,kj->ki", J, psi) + dpsi_dt + np.array([0.0, 0.0, prm.g]) + (prm.drag / prm.m) * psi

@@ -117,7 +117,8 @@ def _local_speed(field, result, v_m):
         return v_m
     if field.curve.is_static:
         return 0.0
-    return analysis.local_speed(field.curve, np.linspace(float(result.t[0]), float(result.t[-1]), 33))
+    start, end = field.curve_time(float(result.t[0])), field.curve_time(float(result.t[-1]))
+    return analysis.local_speed(field.curve, np.linspace(start, end, 33))
 
 
 def _given(result, field, v_m):
