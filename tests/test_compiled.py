@@ -34,6 +34,7 @@ from curvefield import (
 )
 from curvefield import projection as np_projection
 from curvefield._compiled import projection as c_projection
+from curvefield._ends import END_FADE_FRACTION
 from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, letter, segment, trefoil
 from curvefield.projection import _coarse_geometry
 from curvefield.projection import project_numpy as project  # the numpy reference
@@ -268,6 +269,7 @@ def test_constants_match_the_numpy_kernel():
     assert c_projection.REFINE_TOL == np_projection.REFINE_TOL
     assert c_projection.MAX_REFINE_ITER == np_projection.MAX_REFINE_ITER
     assert c_projection.FLAT_TOL == np_projection.FLAT_TOL
+    assert c_field._END_FADE_FRACTION == END_FADE_FRACTION
 
 
 @pytest.mark.parametrize("name, t", [("saddle", 10.0), ("saddle", -123.4), ("sampled-moving", 0.7),

@@ -822,6 +822,16 @@ def test_circle_centre_tie_follows_prev(deg):
 SEG_KF, SEG_VR = 0.7, 1.3
 
 
+def fade_profile(u):
+    """phi(u) = u (2 - u) on [0, 1], 1 beyond: the traversal's weight before the final end."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * (2.0 - u)
+
+
+# The default zone before each end: 5 % of the parameter range, here the last 0.5 m.
+SEG_ZONE = 0.05 * 10.0
+
+
 def test_segment_beyond_end_points_at_endpoint():
     f = VectorField(SEGMENT, SEG_VR, ArctanGain(SEG_KF))
     X = np.array([[12.0, 1.0], [15.0, -3.0], [10.5, 0.0], [10.0, 4.0], [11.0, 1e-3]])
@@ -830,8 +840,9 @@ def test_segment_beyond_end_points_at_endpoint():
     assert e.at_end.all()
     np.testing.assert_allclose(e.closest_point, np.broadcast_to(end, X.shape), atol=1e-12)
     np.testing.assert_allclose(e.distance, norm(X - end), rtol=1e-13)
-    # No traversal past the end: psi = v_r (x* - x)/|x* - x|, a few roundings.
-    np.testing.assert_allclose(e.psi, SEG_VR * unit(end - X), atol=1e-12)
+    # No traversal past the end, and eta = v_r (static): psi = v_r G(D) (x* - x)/|x* - x|.
+    D = norm(X - end)
+    np.testing.assert_allclose(e.psi, SEG_VR * arctan_G(D, SEG_KF)[:, None] * unit(end - X), atol=1e-12)
     # ... and on the end point itself the command vanishes (static curve).
     e_end = f.evaluate(end)
     assert e_end.at_end and np.all(np.isfinite(e_end.psi))
@@ -856,11 +867,13 @@ def test_segment_beyond_start():
 
 def test_segment_interior_closed_form():
     f = VectorField(SEGMENT, SEG_VR, ArctanGain(SEG_KF))
-    X = np.array([[3.0, 2.0], [7.0, -0.5], [0.5, 1e-4], [9.9, -3.0], [5.0, 0.0], [2.5, 1e3]])
+    X = np.array([[3.0, 2.0], [7.0, -0.5], [0.5, 1e-4], [9.9, -3.0], [5.0, 0.0], [2.5, 1e3], [9.7, 0.4]])
     e = f.evaluate(X)
     y = X[:, 1]
     D = np.abs(y)
-    expected = SEG_VR * np.stack([arctan_H(D, SEG_KF), -arctan_G(D, SEG_KF) * np.sign(y)], axis=-1)
+    # The traversal fades over the last SEG_ZONE: weight phi((10 - x) / SEG_ZONE); eta = v_r.
+    w = fade_profile((10.0 - X[:, 0]) / SEG_ZONE)
+    expected = SEG_VR * np.stack([w * arctan_H(D, SEG_KF), -arctan_G(D, SEG_KF) * np.sign(y)], axis=-1)
     # The foot of the perpendicular is (x, 0): ~1e-11 refinement error along the segment.
     np.testing.assert_allclose(e.closest_point, np.stack([X[:, 0], 0 * y], axis=-1), atol=1e-10)
     np.testing.assert_allclose(e.psi, expected, atol=1e-10)
@@ -872,8 +885,8 @@ def test_segment_reverse_ends_at_start():
     X = np.array([[-2.0, 1.0], [12.0, 1.0], [4.0, 1.0]])
     e = f.evaluate(X)
     np.testing.assert_array_equal(e.at_end, [True, False, False])
-    np.testing.assert_allclose(e.psi[0], SEG_VR * unit(-X[0]), atol=1e-12)
-    np.testing.assert_allclose(norm(e.psi), SEG_VR, rtol=1e-12)
+    np.testing.assert_allclose(e.psi[0], SEG_VR * arctan_G(norm(X[0]), SEG_KF) * unit(-X[0]), atol=1e-12)
+    np.testing.assert_allclose(norm(e.psi[1:]), SEG_VR, rtol=1e-12)
     assert e.psi[1, 0] < 0 and e.psi[2, 0] < 0  # travelling towards decreasing x
 
 
@@ -928,9 +941,13 @@ def test_jacobian_matches_central_differences(name, curve, t, tol):
     Jn = fd_jacobian(f, X, t)
     scale = np.maximum(1.0, np.abs(Jn).max(axis=(-2, -1)))
     assert np.all(np.abs(J - Jn).max(axis=(-2, -1)) <= tol * scale), np.abs(J - Jn).max()
-    # The rows of J are orthogonal to psi: |Psi| is constant, so d|Psi|^2/dx = 2 J^T psi = 0.
+    # The rows of J are orthogonal to psi: |Psi| is constant, so d|Psi|^2/dx = 2 J^T psi = 0
+    # (except where the traversal fades before an open curve's end, the last 5 % of s).
     psi = f(X, t)
-    assert np.all(np.abs(np.einsum("...i,...ij->...j", psi, J)) <= 10 * tol * scale[:, None])
+    s0, s1 = curve.s_range
+    constant = curve.closed | (f.evaluate(X, t).s < s1 - 0.05 * (s1 - s0))
+    assert constant.sum() >= 6
+    assert np.all(np.abs(np.einsum("...i,...ij->...j", psi, J))[constant] <= 10 * tol * scale[constant, None])
 
 
 @pytest.mark.parametrize("name, curve, t", [("figure_eight", EIGHT, 0.0), ("saddle", SADDLE, 5.0)])

@@ -472,10 +472,20 @@ def check_case(case, t, qseed, moving=True):
         assert np.all(np.isfinite(a)), f"{where} non-finite {name}: {a}"
     assert not e.saturated.any(), where  # |dr/dt| < 0.8 v_r: Assumption 3 holds
 
-    # 2. |Psi| = v_r (eq. 25; Lemma 6 under Assumption 3). The on-curve points are interior,
-    # so the final endpoint (where the field vanishes by design) is not among them.
+    # 2. |Psi| = v_r (eq. 25; Lemma 6 under Assumption 3) where the paper's field applies.
+    # Before the final end of an open curve the traversal fades out (weight w = phi(u),
+    # phi(u) = u (2 - u) on [0, 1], u the parameter distance to the end over 5 % of s1 - s0)
+    # with eta that of the unfaded field: |Psi|^2 = v_r^2 - eta^2 (1 - w^2) H(D)^2 there.
     nrm = np.linalg.norm(e.psi, axis=-1)
-    assert np.all(np.abs(nrm - case.v_r) <= NORM_RTOL * case.v_r), f"{where} |psi| = {nrm}, v_r = {case.v_r}"
+    if case.closed:
+        w = np.ones_like(nrm)
+    else:
+        s0, s1 = case.s_range
+        u = np.clip(((e.s - s0) if case.reverse else (s1 - e.s)) / (0.05 * (s1 - s0)), 0.0, 1.0)
+        w = u * (2.0 - u)
+    lost = e.eta**2 * (1.0 - w**2) * case.gain.H(e.distance) ** 2
+    full = np.sqrt(nrm**2 + lost)
+    assert np.all(np.abs(full - case.v_r) <= NORM_RTOL * case.v_r), f"{where} |psi| = {nrm}, v_r = {case.v_r}"
 
     # 3. The distance is the global one: equal to the brute-force reference to 1e-7, and
     # no dense sample is closer. Rounding floor: the coordinates (up to |x| ~ 1e6 or a

@@ -268,15 +268,19 @@ def test_saturating_field_runs_to_the_end_and_reports_assumption_3():
 
 
 @pytest.mark.parametrize("method", ["rk4", "RK45"])
-def test_open_segment_stops_at_the_end(method):
+def test_open_segment_run_ends_at_rest_at_the_end(method):
+    # The run goes on to the final time: the field slows the robot down over the last
+    # 5 % of the segment (0.25 m) and it rests at the endpoint; the status says so.
     v_r = 1.0
     field = VectorField(segment([0.0, 0.0], [5.0, 0.0]), v_r=v_r, gain=ArctanGain(2.0))
-    r = simulate_integrator(field, [0.5, 1.0], 20.0, dt=DT, method=method)
-    assert r.status == "end reached"
-    assert r.t[-1] < 20.0
-    # The run stops at most one step (of length <= dt, covered at speed v_r) before a
-    # trial point passes the endpoint; for the adaptive solver, one more sampling interval.
-    assert np.linalg.norm(r.x[-1] - [5.0, 0.0]) <= 2 * v_r * DT + r.distance[-1]
+    r = simulate_integrator(field, [0.5, 1.0], 12.0, dt=DT, method=method)
+    assert r.status == "end reached" and r.success, r.message
+    assert r.t[-1] == pytest.approx(12.0)
+    assert np.linalg.norm(r.x[-1] - [5.0, 0.0]) <= 1e-3
+    assert np.linalg.norm(r.command[-1]) <= 1e-3 * v_r
+    # A run too short to reach the end is a plain success.
+    short = simulate_integrator(field, [0.5, 1.0], 1.0, dt=DT, method=method)
+    assert short.status == "success"
 
 
 def test_rk4_agrees_with_an_adaptive_solver():

@@ -24,6 +24,7 @@ import operator
 import numpy as np
 
 from . import _compiled
+from ._ends import END_FADE_FRACTION
 from ._validate import MAX_COORDINATE
 from .projection import FLAT_TOL, MAX_REFINE_ITER, REFINE_TOL, _coarse_geometry, coarse_stage
 
@@ -43,7 +44,8 @@ class PythonOnePoint:
     The field's settings are read once (setting any attribute of the field makes a new one).
     """
 
-    __slots__ = ("curve", "gain", "n", "K", "v_r", "normalized", "sign", "tie_tolerance", "feedforward")
+    __slots__ = ("curve", "gain", "n", "K", "v_r", "normalized", "sign", "tie_tolerance", "feedforward", "end_fade",
+                 "_widths")
 
     def __init__(self, field):
         self.curve = field.curve
@@ -54,6 +56,8 @@ class PythonOnePoint:
         self.normalized = bool(field.normalized)
         self.sign = -1.0 if field.reverse else 1.0
         self.tie_tolerance = float(field.tie_tolerance)
+        self.end_fade = field.end_fade
+        self._widths = None  # (final, first) zone widths in s of a static curve, once found
         # Psi_T: zero on a static curve, Pi_T dr/dt (eq. 21) on a time parametrization;
         # the re-solved dx*/dt (Sec. VI-A) is the general path's.
         curve = field.curve
@@ -168,22 +172,27 @@ class PythonOnePoint:
         if speed <= 1e-12 * max(1.0, scale) / curve.length_s:
             return None  # the tangent vanishes: the general path raises
         T = [self.sign * v / speed for v in r1]
+        weights = self._end_weights(s, t)
+        if weights is None:
+            return None
+        fade_w, beta = weights
         d = np.array([dist])
         G = float(self.gain.G(d)[0])
-        H = float(self.gain.H(d)[0])
+        H0 = float(self.gain.H(d)[0])
+        H = fade_w * H0
         if dist > 0.0:
             psi_S = [-G * (Di / dist) + H * Ti for Di, Ti in zip(D, T)]
         else:
             psi_S = [H * Ti for Ti in T]
         if self.feedforward == "dr_dt":
             v = curve._r_dt(np.array([s]), t)[0].tolist()
-            Tv = _dot(T, v)
+            Tv = beta * _dot(T, v)
             psi_T = [vi - Ti * Tv for vi, Ti in zip(v, T)]
         else:
             psi_T = [0.0] * self.n
         if not self.normalized:
             return np.array([self.v_r * u + w for u, w in zip(psi_S, psi_T)])
-        a = _dot(psi_S, psi_S)
+        a = _dot(psi_S, psi_S) + (1.0 - fade_w * fade_w) * H0 * H0  # field._scale_norm
         b = _dot(psi_S, psi_T)
         c = self.v_r**2 - _dot(psi_T, psi_T)
         if c <= 0.0:
@@ -195,6 +204,37 @@ class PythonOnePoint:
             if not math.isfinite(eta):
                 eta = 0.0
         return np.array([eta * u + w for u, w in zip(psi_S, psi_T)])
+
+    def _end_weights(self, s, t):
+        """``(w, beta)`` of ``_ends.end_weights`` at ``s``, or None where the general path
+        must decide (an end's tangent vanishes)."""
+        curve = self.curve
+        if curve.closed:
+            return 1.0, 1.0
+        s0, s1 = curve.s_range
+        widths = self._widths
+        if widths is None:
+            if self.end_fade is None:
+                widths = (END_FADE_FRACTION * (s1 - s0),) * 2
+            else:
+                speed = [math.sqrt(_dot(d, d)) for d in curve._dr_ds(np.array([s0, s1]), t).tolist()]
+                if not (speed[0] > 0.0 and speed[1] > 0.0):
+                    return None
+                first, final = self.end_fade / speed[0], self.end_fade / speed[1]
+                if not (math.isfinite(first) and math.isfinite(final)):
+                    return None
+                widths = (first, final) if self.sign < 0.0 else (final, first)
+            if self.end_fade is None or curve.is_static:
+                self._widths = widths
+        final, first = (s0, s1) if self.sign < 0.0 else (s1, s0)
+        w = _fade(self.sign * (final - s) / widths[0])
+        return w, w * _fade(self.sign * (s - first) / widths[1])
+
+
+def _fade(u: float) -> float:
+    """``_ends.fade`` on a float."""
+    u = min(max(u, 0.0), 1.0)
+    return u * (2.0 - u)
 
 
 def python_one_point(field, t: float) -> PythonOnePoint | None:

@@ -41,12 +41,19 @@ __all__ = [
 ]
 
 
-def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None) -> float:
+def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None, *,
+                end_fade: float | None = None) -> float:
     """``v_m``, the largest local speed ``|Pi_T dD/dt|`` of the curve (Assumption 3, eq. 8).
 
     ``Psi_T(x, t)`` depends on ``x`` only through ``s*(x, t)``, and every point of the
     curve is its own closest point, so the maximum over ``x`` is the maximum over the
     curve of its velocity normal to itself: ``max_s |(I - T T^T) dr/dt (s, t)|``.
+
+    An open curve's endpoints count with their whole velocity: where ``s*`` is pinned at
+    an end it cannot follow the end's motion along the tangent, so ``Psi_T = dr/dt``
+    there (``-dD/dt`` with ``s*`` fixed), and within ``end_fade`` of an end the field's
+    ``Psi_T`` keeps part of the tangential component (:class:`~curvefield.VectorField`).
+    A bounded segment sliding along itself has ``v_m`` equal to its speed.
 
     Parameters
     ----------
@@ -54,7 +61,11 @@ def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None) -> f
     times : float or array_like
         The times at which the curve is examined (the max is over these and over ``s``).
     samples : int, optional
-        Number of points along the curve (default: its coarse samples).
+        Number of points along the curve (default: its coarse samples); an open curve's
+        samples include both endpoints.
+    end_fade : float or None
+        The field's ``end_fade`` (open curves): ``|Psi_T|`` is taken as that field
+        computes it near the ends.
 
     Returns
     -------
@@ -77,7 +88,7 @@ def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None) -> f
         samples = as_int(samples, "samples", minimum=2)
     if curve.is_static:
         return 0.0
-    probe = VectorField(curve, v_r=1.0, gain=ArctanGain(1.0), normalized=False)
+    probe = VectorField(curve, v_r=1.0, gain=ArctanGain(1.0), normalized=False, end_fade=end_fade)
     best = 0.0
     for t in map(float, ts):  # one vectorized evaluation per time
         if samples is None:
@@ -86,11 +97,13 @@ def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None) -> f
             s0, s1 = curve.s_range
             s = np.linspace(s0, s1, samples, endpoint=not curve.closed)
         if curve.has_time_parametrization:
-            # Directly (I - T T^T) dr/dt at the samples: the same as Psi_T at these points.
+            # Directly v - beta (T . v) T at the samples: Psi_T at these points ((I - T T^T)
+            # dr/dt, eq. 21, away from the ends of an open curve).
             _, d = curve._r_ds(s, t)
             T = d / np.linalg.norm(d, axis=-1, keepdims=True)
             v = curve._r_dt(s, t)
-            ff = v - T * np.einsum("ij,ij->i", T, v)[:, None]
+            beta = probe._end_weights(s, t)[1]
+            ff = v - T * (beta * np.einsum("ij,ij->i", T, v))[:, None]
         else:
             ff = probe.evaluate(curve._r(s, t), t).feedforward
         best = max(best, float(np.max(np.linalg.norm(ff, axis=-1))))

@@ -10,6 +10,10 @@
 ``Psi_T`` is the curve's velocity at the closest point with its tangential part
 removed: ``-Pi_T dD/dt = Pi_T (dr/dt)(s*, t)``, since the motion of ``s*`` only adds a
 multiple of ``T*``.
+
+Near the ends of an open curve (which the paper does not have) two weights of
+:mod:`curvefield._ends` change the traversal and the feedforward over a zone of
+``end_fade``; see :class:`VectorField`'s notes and ``docs/open-curves.md``.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _compiled
+from ._ends import end_weights
 from ._one_point import PythonOnePoint, python_one_point
 from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve
@@ -44,9 +49,12 @@ class FieldSample:
     convergence : (B, n)
         ``Psi_G = -G(D) D/D`` (eq. 19), before scaling by ``eta``.
     traversal : (B, n)
-        ``Psi_H = H(D) T*`` (eq. 20), before scaling by ``eta``.
+        ``Psi_H = H(D) T*`` (eq. 20), before scaling by ``eta``; times the fade weight
+        ``w`` near the final end of an open curve.
     feedforward : (B, n)
-        ``Psi_T = -Pi_T dD/dt`` (eq. 21).
+        ``Psi_T = -Pi_T dD/dt`` (eq. 21); near and at the ends of an open curve, the
+        closest point's velocity with only part of (or none of) its tangential
+        component removed.
     eta : (B,)
         Scaling of eq. (24) (``v_r`` when the field is not normalized).
     distance : (B,)
@@ -62,7 +70,8 @@ class FieldSample:
     ambiguous : (B,) bool
         Several separate closest points (x not in U, Def. 2).
     at_end : (B,) bool
-        The closest point is the final endpoint of an open curve: the end is reached.
+        The closest point is the final endpoint of an open curve: the robot is at the
+        end's normal plane or past it (the field brings it to rest at the endpoint).
     saturated : (B,) bool
         Assumption 3 failed there and ``on_fast_curve='saturate'`` replaced the command.
     """
@@ -118,16 +127,41 @@ class VectorField:
         Step of the time differences ('resolve' and ``jacobian``'s ``dPsi/dt``), seconds.
     max_candidates : int
         Candidates kept by the global coarse stage.
+    end_fade : float or None
+        Open curves only: the length of the zone before the final end over which the
+        traversal term fades out (and, at both ends, the zone over which the
+        feedforward takes in the end's tangential velocity). A length, converted to a
+        width in ``s`` by ``|dr/ds|`` at the end (the arc length for a parametrization
+        of constant speed near the end); None (default): 5 % of the parameter range
+        ``s1 - s0`` at each end. Ignored for closed curves.
 
     Notes
     -----
-    Open (bounded) curves: the paper assumes open curves are unbounded. Here, while the
-    closest point is inside the curve the field is eq. (25). Where the closest point is
-    the final endpoint (``at_end``), the traversal term is dropped, so the field points
-    at the endpoint with norm ``v_r`` and vanishes (up to ``Psi_T``) on it: a robot
-    stops there instead of running past the end. At the first endpoint the terms are
-    no longer orthogonal, and ``eta`` solves the general quadratic
-    ``|eta Psi_S + Psi_T| = v_r``, so the norm is still ``v_r``.
+    Open (bounded) curves, which the paper does not have (Assumption 1; see
+    ``docs/open-curves.md``). With ``u`` the distance of ``s*`` to an end over the
+    zone's width and ``phi(u) = u (2 - u)`` on ``[0, 1]`` (1 beyond):
+
+    - Traversal: ``Psi_H = w H(D) T*`` with ``w = phi(u)`` of the final end. Where
+      ``w < 1`` the field is slower than ``v_r`` (on the curve, ``|Psi| = w v_r`` for a
+      static curve); at the end ``w = 0``: a robot comes to rest at the endpoint, and
+      past the end's normal plane the field points at the endpoint with norm
+      ``v_r G(D)`` (static curve).
+    - Feedforward: ``Psi_T = v - beta (T* . v) T*`` with ``v`` the velocity of the
+      closest point and ``beta = phi(u_final) phi(u_first)``: eq. (21) away from the
+      ends; where ``s*`` is an endpoint (``beta = 0``) the endpoint's whole velocity,
+      which is ``-dD/dt`` there since ``s*`` cannot move.
+    - ``eta`` is the positive root of ``a eta^2 + 2 (Psi_S . Psi_T) eta = v_r^2 - |Psi_T|^2``
+      with ``a = |Psi_S|^2 + (1 - w^2) H^2``. Where ``w = 1`` this is eq. (24) and
+      ``|Psi| = v_r``, also behind the first end, where ``|Psi_S| > 1`` (at most
+      ``sqrt 2``) and ``eta >= (v_r - v_m) / |Psi_S|``. Where the fade acts ``a`` is that
+      of the unfaded field, 1: ``|Psi| < v_r`` there, and Lemma 6's bounds
+      ``v_r - v_m <= eta <= v_r + v_m`` hold.
+
+    So ``dD/dt = -eta G(D)`` (Prop. 2) wherever ``s*`` is inside the curve, and where
+    ``s*`` is an endpoint ``dD/dt = -eta G(D) + eta H(D) w T* . D/D <= -eta G(D)``:
+    behind the first end ``T* . D <= 0`` and past the final end ``w = 0``. The field
+    is Lipschitz-continuous across both ends' normal planes. Where the endpoint moves
+    at ``v_r`` or faster, Assumption 3 fails there (``on_fast_curve``).
 
     Examples
     --------
@@ -142,7 +176,7 @@ class VectorField:
 
     def __init__(self, curve: Curve, v_r: float, gain: GainLike, normalized: bool = True, reverse: bool = False, *,
                  on_fast_curve: str = "raise", tie_tolerance: float = 1e-8, feedforward: str = "auto",
-                 time_step: float = 1e-4, max_candidates: int = 8) -> None:
+                 time_step: float = 1e-4, max_candidates: int = 8, end_fade: float | None = None) -> None:
         if not isinstance(curve, Curve):
             raise TypeError(f"curve must be a Curve (ParametricCurve, SampledCurve, ...), got {type(curve).__name__}")
         self.curve = curve
@@ -155,6 +189,7 @@ class VectorField:
         self.feedforward = as_choice(feedforward, "feedforward", _FEEDFORWARD)
         self.time_step = as_positive(time_step, "time_step")
         self.max_candidates = as_int(max_candidates, "max_candidates", minimum=1)
+        self.end_fade = None if end_fade is None else as_positive(end_fade, "end_fade")
 
     def __repr__(self) -> str:
         return (f"VectorField({self.curve!r}, v_r={self.v_r}, gain={self.gain!r}, "
@@ -334,6 +369,10 @@ class VectorField:
         sign = -1.0 if self.reverse else 1.0
         return sign * dr / speed[:, None], speed
 
+    def _end_weights(self, s, t, slopes=False):
+        """The fade weights ``(w, beta)`` of the ends (``_ends.end_weights``)."""
+        return end_weights(self.curve, s, t, self.end_fade, self.reverse, slopes=slopes)
+
     def _components(self, X, t, s, Dvec, at_endpoint):
         dr = self.curve._dr_ds(s, t)
         T, _ = self._tangent(s, t, dr)
@@ -341,26 +380,29 @@ class VectorField:
         on = dist > 0.0
         Dhat = np.where(on[:, None], Dvec / np.where(on, dist, 1.0)[:, None], 0.0)
         G = self.gain.G(dist)
-        H = np.where(self._terminal(s, at_endpoint), 0.0, self.gain.H(dist))
+        w, beta = self._end_weights(s, t)
+        H0 = self.gain.H(dist)
+        H = w * H0  # faded out before the final end (w = 0 there)
         psi_G = -G[:, None] * Dhat
         psi_H = H[:, None] * T
-        psi_T = self._feedforward_term(X, t, s, T)
+        psi_T = self._feedforward_term(X, t, s, T, beta)
         psi_S = psi_G + psi_H
-        eta, psi, saturated = self._normalize(psi_S, psi_T, t)
+        eta, psi, saturated = self._normalize(psi_S, psi_T, t, (1.0 - w * w) * H0 * H0)
         return dict(
             psi=psi, convergence=psi_G, traversal=psi_H, feedforward=psi_T, eta=eta,
             distance=dist, tangent=T, at_end=self._terminal(s, at_endpoint), saturated=saturated,
         )
 
-    def _feedforward_term(self, X, t, s, T):
-        """``Psi_T = Pi_T dx*/dt`` (eq. 21)."""
+    def _feedforward_term(self, X, t, s, T, beta):
+        """``Psi_T = v - beta (T . v) T`` with ``v = dx*/dt``: ``Pi_T v`` (eq. 21) where
+        ``beta = 1``, the whole velocity at an end (``beta = 0``, ``s*`` pinned)."""
         if self.curve.is_static:
             return np.zeros_like(X)
         if self.feedforward == "auto" and self.curve.has_time_parametrization:
             v = self.curve._r_dt(s, t)
         else:
             v = self._resolved_velocity(X, t, s)
-        return v - T * np.einsum("ij,ij->i", T, v)[:, None]
+        return v - T * (beta * np.einsum("ij,ij->i", T, v))[:, None]
 
     def _resolved_velocity(self, X, t, s):
         """``dx*/dt`` from the closest point re-solved at ``t +- h`` (Sec. VI-A), same branch.
@@ -382,13 +424,15 @@ class VectorField:
             pts.append(X - curve.difference(X, curve._r(st, tau)))
         return curve.difference(pts[0], pts[1]) / (2.0 * h)
 
-    def _normalize(self, psi_S, psi_T, t):
+    def _normalize(self, psi_S, psi_T, t, faded):
+        """``eta`` (eq. 24), ``Psi`` (eq. 22) and the saturated mask; ``faded (N,)`` is the
+        traversal's share ``(1 - w^2) H^2`` taken by the fade (see :func:`_scale_norm`)."""
         N = psi_S.shape[0]
         saturated = np.zeros(N, dtype=bool)
         if not self.normalized:
             eta = np.full(N, self.v_r)
             return eta, eta[:, None] * psi_S + psi_T, saturated
-        a = np.einsum("ij,ij->i", psi_S, psi_S)
+        a = _scale_norm(np.einsum("ij,ij->i", psi_S, psi_S), faded)
         b = np.einsum("ij,ij->i", psi_S, psi_T)
         ff2 = np.einsum("ij,ij->i", psi_T, psi_T)
         c = self.v_r**2 - ff2
@@ -432,9 +476,11 @@ class VectorField:
         dD = eye - r1[:, :, None] * grad_s[:, None, :]
 
         G, dG = gain.G(dist), gain.dG(dist)
-        terminal = self._terminal(s, proj["at_endpoint"])
-        H = np.where(terminal, 0.0, gain.H(dist))
-        dH = np.where(terminal, 0.0, gain.dH(dist))
+        # The ends' weights, functions of s* (their gradients vanish where s* is pinned).
+        w, beta, dw_ds, dbeta_ds = self._end_weights(s, t, slopes=True)
+        H0 = gain.H(dist)
+        H, dH = w * H0, w * gain.dH(dist)
+        grad_w = dw_ds[:, None] * grad_s
         q = np.where(on, G / np.where(on, dist, 1.0), dG)  # G/D -> G'(0) on the curve
         outer_hat = Dhat[:, :, None] * Dhat[:, None, :]
         J_G = -q[:, None, None] * dD - (dG - q)[:, None, None] * outer_hat
@@ -444,34 +490,39 @@ class VectorField:
         if self.reverse:
             dT_ds = -dT_ds
         dT = dT_ds[:, :, None] * grad_s[:, None, :]
-        J_H = T[:, :, None] * (dH[:, None] * Dhat)[:, None, :] + H[:, None, None] * dT
+        J_H = T[:, :, None] * (dH[:, None] * Dhat + H0[:, None] * grad_w)[:, None, :] + H[:, None, None] * dT
 
         psi_S = -G[:, None] * Dhat + H[:, None] * T
         if curve.is_static:
             psi_T = np.zeros((N, n))
             J_T = np.zeros((N, n, n))
         else:
+            # Psi_T = v - beta (T . v) T
             v = curve._r_dt(s, t)
             dv = curve._r_dst(s, t)[:, :, None] * grad_s[:, None, :]
             Tv = np.einsum("ij,ij->i", T, v)
-            psi_T = v - T * Tv[:, None]
-            row = np.einsum("ij,ijk->ik", T, dv) + np.einsum("ij,ijk->ik", v, dT)
-            J_T = dv - Tv[:, None, None] * dT - T[:, :, None] * row[:, None, :]
+            psi_T = v - T * (beta * Tv)[:, None]
+            row = np.einsum("ij,ijk->ik", T, dv) + np.einsum("ij,ijk->ik", v, dT)  # grad (T . v)
+            row = beta[:, None] * row + Tv[:, None] * dbeta_ds[:, None] * grad_s
+            J_T = dv - (beta * Tv)[:, None, None] * dT - T[:, :, None] * row[:, None, :]
         J_S = J_G + J_H
         if not self.normalized:
             return self.v_r * J_S + J_T
 
-        a = np.einsum("ij,ij->i", psi_S, psi_S)
+        faded = (1.0 - w * w) * H0 * H0
+        a = _scale_norm(np.einsum("ij,ij->i", psi_S, psi_S), faded)
         b = np.einsum("ij,ij->i", psi_S, psi_T)
         ff2 = np.einsum("ij,ij->i", psi_T, psi_T)
         c = self.v_r**2 - ff2
         if np.any(c <= 0.0) and self.on_fast_curve == "raise":
-            self._normalize(psi_S, psi_T, t)  # raises with the full message
+            self._normalize(psi_S, psi_T, t, faded)  # raises with the full message
         c = np.maximum(c, 0.0)
         eta = _positive_root(a, b, c)
         JSt = np.swapaxes(J_S, 1, 2)
         JTt = np.swapaxes(J_T, 1, 2)
-        grad_a = 2.0 * np.einsum("ijk,ik->ij", JSt, psi_S)
+        # a = |Psi_S|^2 + (1 - w^2) H^2
+        grad_a = (2.0 * np.einsum("ijk,ik->ij", JSt, psi_S) - (2.0 * w * H0 * H0)[:, None] * grad_w
+                  + (2.0 * (1.0 - w * w) * H0 * gain.dH(dist))[:, None] * Dhat)
         grad_b = np.einsum("ijk,ik->ij", JSt, psi_T) + np.einsum("ijk,ik->ij", JTt, psi_S)
         grad_c = -2.0 * np.einsum("ijk,ik->ij", JTt, psi_T)
         root = np.sqrt(b * b + a * c)
@@ -509,11 +560,26 @@ def _continuum_samples(curve, X, t, D, tie_tolerance):
     return rows, grid[k]
 
 
+def _scale_norm(a, faded):
+    """``|Psi_S|^2 + (1 - w^2) H^2``, the ``a`` of :func:`_positive_root` (``faded`` is
+    the second term).
+
+    Away from the final end (``w = 1``) this is ``|Psi_S|^2``: 1 by Lemma 5, and above 1
+    behind the first end of an open curve, where ``|eta Psi_S + Psi_T| = v_r`` is solved
+    as it is. Where the fade shortens the traversal, the share it took is added back,
+    so that ``eta`` is that of the unfaded field (``G^2 + H^2 = 1`` where ``D`` is
+    normal to ``T*``, and 1 past the final end): the field is slower than ``v_r`` there
+    and vanishes continuously at the end, and Lemma 6's bounds on ``eta`` still hold.
+    """
+    return a + faded
+
+
 def _positive_root(a, b, c):
     """The root ``eta >= 0`` of ``a eta^2 + 2 b eta - c = 0`` (eq. 23/24, ``c >= 0``).
 
-    ``a = |Psi_S|^2`` is 1 except at the endpoints of open curves; the two algebraically
-    equal forms avoid cancellation for either sign of ``b``. ``eta = 0`` where ``Psi_S = 0``.
+    ``a`` is :func:`_scale_norm`, 1 except behind the first end of an open curve (where
+    it is larger); the two algebraically equal forms avoid cancellation for either sign
+    of ``b``. ``eta = 0`` where ``a = 0``.
     """
     root = np.sqrt(b * b + a * c)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -133,7 +133,8 @@ class Guidance:
 
     # ----- the command -----
     def command(self, position: ArrayLike, t: float) -> np.ndarray:
-        """The velocity command ``Psi(position, t)`` (eq. 25), shape ``(n,)``, norm ``v_r``.
+        """The velocity command ``Psi(position, t)`` (eq. 25), shape ``(n,)``, norm ``v_r``
+        (less near the final end of an open curve, where the robot comes to rest).
 
         Parameters
         ----------

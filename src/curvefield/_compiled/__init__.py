@@ -197,7 +197,7 @@ class Kernel:
 
     def evaluate(self, X, t, v_r: float, gain: int, kf: float, normalized: bool = True, reverse: bool = False,
                  saturate: bool = False, tie_tolerance: float = 1e-8, K: int = 8, tie_atol: float = 0.0,
-                 with_candidates: bool = False):
+                 with_candidates: bool = False, end_fade: float | None = None):
         """Closest points and the field's parts at ``X (N, n)``, one compiled call.
 
         Parameters
@@ -215,6 +215,8 @@ class Kernel:
             As in :meth:`project`.
         with_candidates : bool
             Also return ``at_endpoint, candidates_s, candidates_distance, tied, continuum``.
+        end_fade : float or None
+            As in :class:`~curvefield.VectorField`.
 
         Returns
         -------
@@ -232,21 +234,27 @@ class Kernel:
         X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
         status = self._evaluate_batch(*self._head, self.static, *self._tail, *self._index_args, X, float(t),
                                       float(tie_tolerance), Kc, float(tie_atol), float(v_r), int(gain), float(kf),
-                                      bool(normalized), bool(reverse), bool(saturate), F, B, chunks)
+                                      bool(normalized), bool(reverse), bool(saturate), _fade_arg(end_fade), F, B,
+                                      chunks)
         keys = lay.field_keys_all if with_candidates else lay.field_keys
         return {k: (B if isb else F)[:, ix] for k, isb, ix in keys}, status
 
     def psi(self, X, t, v_r: float, gain: int, kf: float, normalized: bool, reverse: bool, saturate: bool,
-            tie_tolerance: float, K: int):
+            tie_tolerance: float, K: int, end_fade: float | None = None):
         """Only ``Psi`` at ``X (N, n)``: :meth:`evaluate` without building its dict (the
         control loop's one point per call). Returns ``(psi (N, n) view, status)``."""
         X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
         status = self._evaluate_batch(*self._field_args, X, t, tie_tolerance, Kc, 0.0, v_r, gain, kf, normalized,
-                                      reverse, saturate, F, B, chunks)
+                                      reverse, saturate, _fade_arg(end_fade), F, B, chunks)
         return F[:, lay.psi], status
 
 
 _PARALLEL_MIN = 64  # = projection.PARALLEL_MIN_POINTS (checked by the tests); avoids a call below it
+
+
+def _fade_arg(end_fade):
+    """The kernels' ``end_fade``: the length, or ``-1`` for None (5 % of the parameter range)."""
+    return -1.0 if end_fade is None else float(end_fade)
 
 
 class _Layout:
@@ -459,7 +467,7 @@ def one_point(field, t: float):
     gain = field.gain
     K = min(int(field.max_candidates), k.m)
     tail = (float(field.tie_tolerance), 0.0, float(field.v_r), int(code), float(gain.kf), bool(field.normalized),
-            bool(field.reverse), field.on_fast_curve == "saturate")
+            bool(field.reverse), field.on_fast_curve == "saturate", _fade_arg(field.end_fade))
     return OnePoint(k, field.curve, K, tail)
 
 
@@ -472,7 +480,7 @@ def psi(field, X, t: float):
     k, code = found
     gain = field.gain
     out, status = k.psi(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
-                        field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates)
+                        field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates, field.end_fade)
     return None if status else out
 
 
@@ -511,7 +519,7 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
     gain = field.gain
     out, status = k.evaluate(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
                              field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates,
-                             tie_atol, with_candidates)
+                             tie_atol, with_candidates, field.end_fade)
     if out is None:  # the kernel hands this query to the numpy path (formulas.ProgramKernel)
         return None
     if status:

@@ -1,9 +1,10 @@
 """Compiled field components (eqs. 19-25) at given closest points, and the fused kernel.
 
 ``components_point`` repeats ``VectorField._components`` with ``_tangent``,
-``_terminal``, ``_feedforward_term`` (analytic ``dr/dt`` of a library formula; zero for
-static curves) and ``_normalize``, for the gains :class:`~curvefield.gains.ArctanGain`
-(``GAIN_ARCTAN``) and :class:`~curvefield.gains.RationalGain` (``GAIN_RATIONAL``).
+``_terminal``, the ends' weights (``curvefield._ends``), ``_feedforward_term`` (analytic
+``dr/dt`` of a library formula; zero for static curves) and ``_normalize``, for the
+gains :class:`~curvefield.gains.ArctanGain` (``GAIN_ARCTAN``) and
+:class:`~curvefield.gains.RationalGain` (``GAIN_RATIONAL``).
 ``evaluate_batch`` runs the closest point and the components in one call.
 
 Errors are not raised here: a point whose tangent vanishes gets the ``degenerate``
@@ -34,24 +35,42 @@ STATUS_DEGENERATE = 2  # some closest point has a vanishing tangent
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 _TWO_OVER_PI = 2.0 / np.pi
+_END_FADE_FRACTION = 0.05  # = _ends.END_FADE_FRACTION (checked by the tests)
 _RUN = 64  # rows per call of project_points and field_rows in a batch
 
 
 @njit(**_OPTS)
-def _gain(code, kf, D, terminal):
-    """``(G(D), H(D))``; ``H = 0`` at the terminal endpoint."""
+def _gain(code, kf, D):
+    """``(G(D), H(D))``."""
     if code == GAIN_ARCTAN:
         kd = kf * D
         g = _TWO_OVER_PI * math.atan(kf * D)
-        if terminal:
-            return g, 0.0
         one_minus_g = _TWO_OVER_PI * math.atan2(1.0, kd)
         return g, math.sqrt(one_minus_g * (1.0 + g))
     h = math.hypot(D, kf)
     g = D / h
-    if terminal:
-        return g, 0.0
     return g, kf / h
+
+
+@njit(inline="always", **_OPTS)
+def _fade(u):
+    """``_ends.fade`` for a scalar: ``u (2 - u)`` on ``[0, 1]``, 1 above."""
+    u = min(max(u, 0.0), 1.0)
+    return u * (2.0 - u)
+
+
+@njit(inline="always", **_OPTS)
+def _end_width(kind, params, knots, coef, offset, closed, s_end, tf, end_fade, L, work):
+    """The zone's width in ``s`` at the end ``s_end`` (``_ends.fade_widths``); NaN where
+    the tangent vanishes there. Uses rows 0-2 of ``work``."""
+    if end_fade <= 0.0:
+        return _END_FADE_FRACTION * L
+    evaluate(kind, params, knots, coef, offset, closed, s_end, tf, work[0], work[1], work[2])
+    acc = 0.0
+    for j in range(work.shape[1]):
+        acc += work[1, j] * work[1, j]
+    width = end_fade / math.sqrt(acc)
+    return width if math.isfinite(width) else math.nan
 
 
 @njit(**_OPTS)
@@ -69,16 +88,33 @@ def _positive_root(a, b, c):
 
 @njit(inline="always", **_OPTS)
 def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, offset, closed, static,
-                     s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, out, o):
+                     s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, end_fade, work, out, o):
     """The field's parts at one point with closest point ``s``, ``D = Dvec``.
 
     Writes ``psi``, ``convergence``, ``traversal``, ``feedforward``, ``tangent`` (n each,
     from column ``o`` of ``out``) and ``eta`` (column ``o + 5 n``). Returns
     ``(distance, at_end, saturated, fast, degenerate)``. ``tf`` are the curve's time
-    factors (``curves.time_factors``); ``work`` is scratch ``(4, n)``.
+    factors (``curves.time_factors``); ``work`` is scratch ``(4, n)``; ``end_fade`` is
+    the field's (a length), or ``-1`` for None (5 % of the parameter range).
     """
     n = x.shape[0]
     L = s1 - s0
+    # the ends' weights w (traversal) and beta (feedforward), as _ends.end_weights
+    w = 1.0
+    beta = 1.0
+    degenerate = False
+    if not closed:
+        sign = -1.0 if reverse else 1.0
+        final = s0 if reverse else s1
+        first = s1 if reverse else s0
+        final_width = _end_width(kind, params, knots, coef, offset, closed, final, tf, end_fade, L, work)
+        w = _fade(sign * (final - s) / final_width)
+        beta = w
+        if not static:
+            first_width = _end_width(kind, params, knots, coef, offset, closed, first, tf, end_fade, L, work)
+            beta = w * _fade(sign * (s - first) / first_width)
+            degenerate = math.isnan(first_width)
+        degenerate = degenerate or math.isnan(final_width)
     r = work[0]
     d1 = work[1]
     d2 = work[2]
@@ -89,7 +125,7 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
         acc += d1[j] * d1[j]
     speed = math.sqrt(acc)
     tiny = 1e-12 * max(1.0, scale) / L
-    degenerate = speed <= tiny
+    degenerate = degenerate or speed <= tiny
     sign = -1.0 if reverse else 1.0
     o_psi, o_g, o_h, o_t, o_T, o_eta = o, o + n, o + 2 * n, o + 3 * n, o + 4 * n, o + 5 * n
     for j in range(n):
@@ -100,12 +136,13 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
     dist = math.sqrt(acc)
     end = s0 if reverse else s1
     terminal = at_endpoint and abs(s - end) <= 4.0 * REFINE_TOL * L
-    G, H = _gain(gain, kf, dist, terminal)
+    G, H0 = _gain(gain, kf, dist)
+    H = w * H0  # faded out before the final end
     for j in range(n):
         Dhat = Dvec[j] / dist if dist > 0.0 else 0.0
         out[o_g + j] = -G * Dhat
         out[o_h + j] = H * out[o_T + j]
-    # feedforward Psi_T = Pi_T dr/dt (eq. 21)
+    # feedforward Psi_T = v - beta (T . v) T: Pi_T dr/dt (eq. 21) where beta = 1
     if static:
         for j in range(n):
             out[o_t + j] = 0.0
@@ -114,6 +151,7 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
         Tv = 0.0
         for j in range(n):
             Tv += out[o_T + j] * v[j]
+        Tv *= beta
         for j in range(n):
             out[o_t + j] = v[j] - out[o_T + j] * Tv
     # eta (eq. 24) and Psi (eq. 25)
@@ -139,7 +177,7 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
                 saturated = True
             else:
                 fast = True
-        eta = _positive_root(a, b, max(c, 0.0))
+        eta = _positive_root(a + (1.0 - w * w) * H0 * H0, b, max(c, 0.0))  # field._scale_norm
         if saturated:
             nrm = math.sqrt(ff2)
             for j in range(n):
@@ -154,7 +192,7 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
 
 @njit(**_OPTS)
 def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
-               normalized, reverse, saturate, work, F, B):
+               normalized, reverse, saturate, end_fade, work, F, B):
     """The field's parts of rows ``lo:hi``, whose closest points are already in ``F, B``
     (one call per run of rows, as ``projection.project_points``)."""
     n = X.shape[1]
@@ -167,7 +205,8 @@ def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset,
             continue
         dist, terminal, saturated, fast, degenerate = components_point(
             X[i], tf, frow[0], frow[2 + n:2 + 2 * n], brow[1], kind, params, knots, coef, offset, closed,
-            static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, work, frow, 2 + 2 * n + 2 * K)
+            static, s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, end_fade, work, frow,
+            2 + 2 * n + 2 * K)
         frow[1] = dist
         brow[3 + K] = terminal
         brow[4 + K] = saturated
@@ -178,7 +217,7 @@ def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset,
 @njit(**_OPTS)
 def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
                    periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                   indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate, F, B):
+                   indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate, end_fade, F, B):
     """Rows ``lo:hi`` of a batch, with their own scratch; the coarse stage through the
     index when ``indexed`` (as ``projection._project_rows``)."""
     scr = scratch(grid.shape[0], K, X.shape[1])
@@ -195,20 +234,21 @@ def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, off
                            periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
                            scr, F, B, None)
         field_rows(a, b, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
-                   normalized, reverse, saturate, work, F, B)
+                   normalized, reverse, saturate, end_fade, work, F, B)
 
 
 @njit(parallel=True, **_OPTS)
 def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
                    s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K, tie_atol,
-                   v_r, gain, kf, normalized, reverse, saturate, F, B, chunks):
+                   v_r, gain, kf, normalized, reverse, saturate, end_fade, F, B, chunks):
     """Closest points and the field's parts at ``X (N, n)``, in one call.
 
     The arguments up to ``tie_atol`` are those of
     :func:`curvefield._compiled.projection.project_batch`, plus ``static`` (the curve does
     not move: ``Psi_T = 0``; otherwise ``dr/dt`` is the formula's). Then the field:
     ``v_r`` (> 0), ``gain`` (``GAIN_ARCTAN`` or ``GAIN_RATIONAL``), ``kf``, ``normalized``,
-    ``reverse``, and ``saturate`` (``on_fast_curve == 'saturate'``). ``F (N, WF_field)``
+    ``reverse``, ``saturate`` (``on_fast_curve == 'saturate'``) and ``end_fade`` (the
+    field's, or ``-1`` for None). ``F (N, WF_field)``
     and ``B (N, WB_field)`` receive the rows of :func:`~curvefield._compiled.projection.layout`;
     ``chunks`` as in ``project_batch``.
 
@@ -228,13 +268,13 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
             _evaluate_rows(c, N, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
                            periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance,
                            tie_atol, indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate,
-                           F, B)
+                           end_fade, F, B)
     else:
         for c in prange(chunks):
             _evaluate_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, static, params, knots,
                            coef, offset, grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT,
                            bsq, dynamic, K, tie_tolerance, tie_atol, indexed, caps, ranges, step_s, v_r, gain,
-                           kf, normalized, reverse, saturate, F, B)
+                           kf, normalized, reverse, saturate, end_fade, F, B)
     status = 0
     for i in range(N):
         if B[i, 5 + K]:

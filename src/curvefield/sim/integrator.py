@@ -100,10 +100,6 @@ class _Diverged(Exception):
     """Raised inside the adaptive solver's right-hand side when the state blows up."""
 
 
-class _EndReached(Exception):
-    """Raised inside the adaptive solver's right-hand side past the end of an open curve."""
-
-
 def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, dt: float = 0.01, method: str = "rk4",
                         disturbance: Disturbance | None = None, seed: int | np.random.SeedSequence | None = None,
                         t0: float = 0.0, delta_u: float | None = None, v_m: float | None = None,
@@ -162,8 +158,9 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
         for ``x0`` of shape ``(B, n)``. ``status`` is one of
 
         - ``'success'``: ran to ``t0 + duration``, assumptions held;
-        - ``'end reached'``: the closest point reached the final endpoint of an open
-          curve (``FieldSample.at_end``); the run stops at that sample;
+        - ``'end reached'``: as ``'success'``, and the run ended at the final endpoint
+          of an open curve (the last sample's ``FieldSample.at_end``: the field brings
+          the robot to rest at the endpoint);
         - ``'infeasible'``: Assumption 3 fails (the curve outruns the robot: the field
           raised :class:`~curvefield.errors.AssumptionError`, which stops the run at the
           last state it could evaluate, or it saturated the command, or ``v_m >= v_r``)
@@ -190,10 +187,10 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
 
     With ``'rk4'``, the field is evaluated with each robot's last command as ``prev``: at
     a point with several closest points (not in U, Def. 2) it follows the candidate
-    closest to the current motion (Sec. III, item 3). An open curve's run stops at the
-    start of the step in which the closest point reaches the final endpoint (at a step
-    start or at a stage: the field turns around there, and a step across the turn would
-    stall), so the last state is within about ``(v_r + max|delta_u|) dt`` of the end.
+    closest to the current motion (Sec. III, item 3). An open curve's run goes on at its
+    end: the field fades its traversal out before the end (``VectorField``'s
+    ``end_fade``) and is Lipschitz across the end's normal plane, so the robot comes to
+    rest at the endpoint (it moves with the endpoint of a moving curve).
 
     Under Prop. 3 (static curve or not) ``D' <= -(v_r - v_m) G(D) + |delta_u|``
     (eqs. 31, 34): without disturbance ``D`` converges to 0; with ``|delta_u| < Delta_u <
@@ -265,7 +262,7 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
     elif field.curve.is_static:
         v_m = 0.0
     else:
-        v_m = analysis.local_speed(field.curve, np.linspace(t0, t0 + duration, _VM_TIMES))
+        v_m = analysis.local_speed(field.curve, np.linspace(t0, t0 + duration, _VM_TIMES), end_fade=field.end_fade)
 
     times, N = _time_grid(t0, duration, dt, max_steps)
     scale = max(1.0, float(np.max(np.abs(X0))), float(np.max(np.abs(field.curve._coarse(t0)[1]))),
@@ -275,7 +272,7 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
         runs = _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit)
     else:
         runs = [_run_adaptive(field, X0[i], times, N, _SCIPY_SOLVERS[method], disturbance, rtol, atol,
-                              max_steps, limit, dt)
+                              max_steps, limit)
                 for i in range(X0.shape[0])]
     coarse_step = _step_too_coarse(field, t0, dt) if method == "rk4" else None
     results = tuple(_finish(field, run, delta_u, v_m, coarse_step) for run in runs)
@@ -359,6 +356,7 @@ class _Record:
         self.eta = np.empty(T)
         self.length = 0
         self.saturated = 0
+        self.at_end = False  # the last sample's closest point is the final endpoint
         self.end = None  # (status, message) set when the run of this robot stops
 
     def add(self, t, x, S: FieldSample, i, d):
@@ -371,11 +369,19 @@ class _Record:
         self.ff[k] = np.linalg.norm(S.feedforward[i])
         self.eta[k] = S.eta[i]
         self.saturated += int(S.saturated[i])
+        self.at_end = bool(S.at_end[i])
         self.length = k + 1
 
     def stop(self, status, message):
         if self.end is None:
             self.end = (status, message)
+
+    def finished(self, t):
+        """The run reached its final time ``t``: 'end reached' at an open curve's end."""
+        if self.at_end:
+            self.stop("end reached", f"reached the final time t = {t:.6g} at the final endpoint of the curve")
+        else:
+            self.stop("success", f"reached the final time t = {t:.6g}")
 
 
 def _evaluate(field, X, t, prev):
@@ -449,25 +455,19 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
         for j, i in enumerate(active):
             recs[i].add(tk, x[i], S, j, d[j])
         last[active] = S.psi
-        ended = S.at_end
-        for i in active[ended]:
-            recs[i].stop("end reached", f"the closest point reached the end of the curve at t = {tk:.6g}")
         if k == N:
-            for i in active[~ended]:
-                recs[i].stop("success", f"reached the final time t = {tk:.6g}")
+            for i in active:
+                recs[i].finished(tk)
             break
         if k == steps:
-            for i in active[~ended]:
+            for i in active:
                 recs[i].stop("step limit", f"max_steps = {max_steps} steps taken at t = {tk:.6g}, "
                                            "before the final time")
             break
-        rows = active[~ended]
-        if rows.size == 0:
-            break
+        rows = active
         h = times[k + 1] - tk
-        d = d[~ended]
         xs = x[rows]
-        k1 = S.psi[~ended] + d
+        k1 = S.psi + d
         slopes = [k1]
         for c, stage_t in ((0.5, tk + 0.5 * h), (0.5, tk + 0.5 * h), (1.0, tk + h)):
             Sc, okc, msgc = _evaluate(field, xs + (c * h) * slopes[-1], stage_t, slopes[0] - d)
@@ -478,16 +478,7 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
             slopes = [s[okc] for s in slopes]
             if rows.size == 0:
                 break
-            # A stage past the final endpoint: the field turns around there, and RK4's
-            # stages straddling the turn would stall the robot short of the end.
-            for i in rows[Sc.at_end]:
-                recs[i].stop("end reached", f"the end of the curve is reached in the step from t = {tk:.6g} "
-                                            f"to {tk + h:.6g}; stopped at t = {tk:.6g}")
-            keep = ~Sc.at_end
-            rows, xs, d = rows[keep], xs[keep], d[keep]
-            slopes = [s[keep] for s in slopes] + [Sc.psi[keep] + d]
-            if rows.size == 0:
-                break
+            slopes.append(Sc.psi + d)
         if rows.size == 0:
             active = rows
             continue
@@ -502,14 +493,11 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
     return recs
 
 
-def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, max_steps, limit, dt):
+def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, max_steps, limit):
     """One robot with a scipy solver stepped by hand, its dense output sampled at ``times``.
 
     Stepping the solver (the engine of ``solve_ivp``) rather than calling ``solve_ivp``
-    keeps the trajectory computed so far when the field raises, caps the steps, and
-    stops at the end of an open curve: when a trial point of a step lies past the final
-    endpoint, the solver is restarted from its last state with steps of at most ``dt``,
-    and the run stops when that happens again (the end is then less than a step away).
+    keeps the trajectory computed so far when the field raises, and caps the steps.
     """
     n = x0.shape[0]
     T = times.shape[0]
@@ -526,49 +514,34 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
             return False
         d = np.asarray(disturbance.sample(times[k], x, S, None), dtype=np.float64).reshape(n)
         rec.add(times[k], x, _as_batch(S), 0, d)
-        if S.at_end:
-            rec.stop("end reached", f"the closest point reached the end of the curve at t = {times[k]:.6g}")
-            return False
         return True
 
     def rhs(t, y):
         if not (np.all(np.isfinite(y)) and np.max(np.abs(y)) <= limit):
             raise _Diverged
         S = field.evaluate(y, t)
-        if S.at_end:
-            raise _EndReached
         return S.psi + disturbance.sample(t, y, S, None)
 
     def stopped(exc, t):
         last = rec.t[rec.length - 1]
         if isinstance(exc, AssumptionError):
             rec.stop("infeasible", f"stopped at t = {last:.6g}: {exc}")
-        elif isinstance(exc, _Diverged):
-            rec.stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) after t = {t:.6g}")
         else:
-            rec.stop("end reached", f"the end of the curve is reached within a step of t = {t:.6g}; "
-                                    f"stopped at t = {last:.6g}")
+            rec.stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) after t = {t:.6g}")
         return rec
 
     if not record(0, x0):
         return rec
-    solver = solver_class(rhs, times[0], x0, times[-1], rtol=rtol, atol=atol)
-    fine = False  # restarted with steps <= dt after a trial point passed the end
+    try:
+        solver = solver_class(rhs, times[0], x0, times[-1], rtol=rtol, atol=atol)
+    except (AssumptionError, _Diverged) as exc:  # the first step's size is chosen by trial evaluations
+        return stopped(exc, times[0])
     k = 1
     for _ in range(max_steps):  # capped
         try:
             message = solver.step()
         except (AssumptionError, _Diverged) as exc:
             return stopped(exc, solver.t)
-        except _EndReached as exc:
-            if fine:
-                return stopped(exc, solver.t)
-            fine = True
-            try:
-                solver = solver_class(rhs, solver.t, solver.y, times[-1], rtol=rtol, atol=atol, max_step=dt)
-            except (AssumptionError, _Diverged, _EndReached) as exc2:
-                return stopped(exc2, solver.t)
-            continue
         if solver.status == "failed":
             rec.stop("diverged", f"the {solver_class.__name__} solver failed at t = {solver.t:.6g}: {message}")
             return rec
@@ -582,7 +555,7 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
                 rec.stop("step limit", f"max_steps = {max_steps} output intervals recorded at "
                                        f"t = {times[-1]:.6g}, before the final time")
             else:
-                rec.stop("success", f"reached the final time t = {times[-1]:.6g}")
+                rec.finished(times[-1])
             return rec
     rec.stop("step limit", f"max_steps = {max_steps} solver steps taken at t = {solver.t:.6g}, "
                            "before the final time")

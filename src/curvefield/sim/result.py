@@ -14,8 +14,8 @@ if TYPE_CHECKING:
 
 __all__ = ["SimulationResult", "STATUSES", "largest_after"]
 
-# What a run can end as. "success": ran to the final time; "end reached": the closest
-# point reached the final endpoint of an open curve; "infeasible": the task breaks an
+# What a run can end as. "success": ran to the final time; "end reached": the run ended
+# at the final endpoint of an open curve (the closest point is the endpoint); "infeasible": the task breaks an
 # assumption of the paper or a limit of the robot (see message); "diverged": the state
 # left the finite range; "step limit": the step cap was hit before the final time.
 STATUSES = ("success", "end reached", "infeasible", "diverged", "step limit")

@@ -117,7 +117,8 @@ def _local_speed(field, result, v_m):
         return v_m
     if field.curve.is_static:
         return 0.0
-    return analysis.local_speed(field.curve, np.linspace(float(result.t[0]), float(result.t[-1]), 33))
+    return analysis.local_speed(field.curve, np.linspace(float(result.t[0]), float(result.t[-1]), 33),
+                                end_fade=field.end_fade)
 
 
 def _given(result, field, v_m):
