@@ -32,6 +32,7 @@ nav:
       - Joint space and the torus: torus.md
       - The robustness bound: robustness.md
       - Singular points: singular-points.md
+      - Open curves, the ends: open-curves.md
       - Guidance in a control loop: guidance.md
       - Curves without code: formulas.md
       - Sweeps on Dask: sweeps.md
