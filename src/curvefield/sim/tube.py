@@ -118,7 +118,7 @@ def _local_speed(field, result, v_m):
     if field.curve.is_static:
         return 0.0
     start, end = field.curve_time(float(result.t[0])), field.curve_time(float(result.t[-1]))
-    return analysis.local_speed(field.curve, np.linspace(start, end, 33))
+    return analysis.local_speed(field.curve, np.linspace(start, end, 33), end_fade=field.end_fade)
 
 
 def _given(result, field, v_m):
