@@ -17,6 +17,7 @@ CORE_MODULES = {
     "test_letters.py",
     "test_properties.py",
     "test_one_point.py",
+    "test_torus_ties.py",
 }
 
 

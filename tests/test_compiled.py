@@ -41,7 +41,7 @@ from curvefield.projection import project_numpy as project  # the numpy referenc
 TWO_PI = 2.0 * np.pi
 RTOL = 1e-9
 PROJ_KEYS = ("s", "point", "distance_vector", "distance", "ambiguous", "at_endpoint", "candidates_s",
-             "candidates_distance", "tied", "continuum")
+             "candidates_distance", "candidates_distance_vector", "tied", "continuum")
 FIELD_KEYS = ("psi", "convergence", "traversal", "feedforward", "eta", "distance", "tangent", "at_end", "saturated")
 
 # ----------------------------------------------------------------------------------------
@@ -61,6 +61,7 @@ def _moving_points(t):
 
 _TORUS_WIND = np.stack([_U200, 1.0 + 0.8 * np.sin(_U200)], axis=-1)  # winds once around axis 0
 _TORUS_LOOP = np.stack([6.0 + 1.2 * np.cos(_U200), 0.2 + 0.9 * np.sin(_U200)], axis=-1)  # crosses the seams
+_TORUS_LINE = np.stack([_U200, 0.0 * _U200], axis=-1)  # r = (s, 0): x_2 = pi ties two replicas at one s
 
 CASES = {
     "sampled-circle": (SampledCurve(_CIRCLE_PTS), (0.0,)),
@@ -69,6 +70,7 @@ CASES = {
     "sampled-moving": (SampledCurve(_moving_points), (0.0, 0.7, 3.25)),
     "sampled-torus-winding": (SampledCurve(_TORUS_WIND, periods=(TWO_PI, None)), (0.0,)),
     "sampled-torus-loop": (SampledCurve(_TORUS_LOOP, periods=(TWO_PI, TWO_PI)), (0.0,)),
+    "sampled-torus-line": (SampledCurve(_TORUS_LINE, periods=(TWO_PI, TWO_PI)), (0.0,)),
     "figure-eight": (figure_eight(), (0.0,)),
     "saddle": (deforming_saddle(), (0.0, 10.0, 37.5, -123.4)),
     "trefoil": (trefoil(), (0.0,)),
@@ -86,6 +88,8 @@ def _special_points(name, curve):
         return np.array([[0.5, -1.0]])
     if name == "sampled-circle":
         return np.array([[0.5, -1.0]])
+    if name == "sampled-torus-line":  # half a period from the line: two replicas tie (eq. 62)
+        return np.array([[1.0, np.pi], [4.5, -np.pi], [0.0, np.pi + 1e-9], [2.0, np.pi - 1e-3], [6.0, 3 * np.pi]])
     if name == "ellipse-2d":  # the tie segment |u| < (a^2 - b^2) / a = 1.5 of the major axis
         return np.array([[0.3, -0.4], [0.3 + 0.9, -0.4], [0.3 - 1.2, -0.4], [0.3 + 1.49, -0.4]])
     if name == "ellipse-3d":  # (a^2 - b^2) / a = 2.25
@@ -156,6 +160,7 @@ def assert_projection_equal(curve, t, X, got, ref):
     np.testing.assert_array_equal(got["tied"][clear], ref["tied"][clear])
     assert np.all(_s_diff(curve, got["candidates_s"][clear], ref["candidates_s"][clear]) <= RTOL * L)
     assert np.all(_close(got["candidates_distance"][clear], ref["candidates_distance"][clear], atol))
+    assert np.all(_close(got["candidates_distance_vector"][clear], ref["candidates_distance_vector"][clear], atol))
     # on the singular set: each one's closest point is among the other's tied candidates
     for i in np.flatnonzero(amb & ~ref["continuum"]):
         for a, b in ((got, ref), (ref, got)):
@@ -354,8 +359,8 @@ def test_compiled_coarse_stage_of_python_curves_matches_numpy(name):
 # The field
 # ----------------------------------------------------------------------------------------
 
-FIELD_CASES = ["sampled-circle", "letter-U", "letter-G-open", "sampled-torus-loop", "figure-eight", "saddle",
-               "trefoil", "ellipse-3d", "circle", "segment-2d", "segment-3d"]
+FIELD_CASES = ["sampled-circle", "letter-U", "letter-G-open", "sampled-torus-loop", "sampled-torus-line",
+               "figure-eight", "saddle", "trefoil", "ellipse-3d", "circle", "segment-2d", "segment-3d"]
 GAINS = [ArctanGain(2.0), RationalGain(0.7)]
 
 
@@ -459,7 +464,7 @@ def test_calling_the_field_on_a_fast_curve_raises_like_numpy():
     assert str(call_err.value) == str(np_err.value)
 
 
-@pytest.mark.parametrize("name", ["ellipse-2d", "circle", "sampled-circle"])
+@pytest.mark.parametrize("name", ["ellipse-2d", "circle", "sampled-circle", "sampled-torus-line"])
 def test_previous_command_breaks_ties_like_numpy(name):
     """Sec. III item 3 on the compiled projection: the same choice as the numpy path."""
     curve = CASES[name][0]

@@ -10,10 +10,11 @@ bracket, ``r, r', r''`` per Newton step, ``dr/dt`` for the feedforward).
 
 It handles the common case only: one candidate of the coarse stage, a bracket with a
 sign change of ``g``, an interior closest point, and ``c > 0`` in eq. (24). Anywhere
-else (several candidates, ties, a continuum, an endpoint, the bracket walk, a fast
-curve, a vanishing tangent, the re-solved feedforward, a curve's error) it returns
-None and the general path decides, raises, or recomputes. So its values are always the
-general path's (to rounding: ``tests/test_one_point.py``).
+else (several candidates, ties, a continuum, a coordinate of ``D`` near half a torus
+period, an endpoint, the bracket walk, a fast curve, a vanishing tangent, the re-solved
+feedforward, a curve's error) it returns None and the general path decides, raises, or
+recomputes. So its values are always the general path's (to rounding:
+``tests/test_one_point.py``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 
 from . import _compiled
 from ._validate import MAX_COORDINATE
-from .projection import FLAT_TOL, MAX_REFINE_ITER, REFINE_TOL, _coarse_geometry, coarse_stage
+from .projection import FLAT_TOL, MAX_REFINE_ITER, REFINE_TOL, REPLICA_REACH, _coarse_geometry, coarse_stage
 
 __all__ = ["PythonOnePoint", "python_one_point"]
 
@@ -145,8 +146,10 @@ class PythonOnePoint:
             if s >= s1:
                 s = s0
         dist = math.sqrt(_dot(D, D))
+        level = dist + max(self.tie_tolerance * scale + 8.0 * _EPS * dist, 0.0)
+        if curve.periods is not None and self._near_half_period(D, level + REPLICA_REACH * spacing):
+            return None  # another replica may be as close (eq. 62): the general path's candidates
         if curve.closed:
-            level = dist + max(self.tie_tolerance * scale + 8.0 * _EPS * dist, 0.0)
             if float(dmax[0]) <= level:
                 return None  # the whole closed curve equally close (the centre of a circle)
         else:
@@ -154,6 +157,17 @@ class PythonOnePoint:
             if s - s0 <= eps or s1 - s <= eps:
                 return None  # the closest point is an endpoint
         return s, D, dist, r1, scale
+
+    def _near_half_period(self, D, reach):
+        """Whether ``D`` on the other replica of some coordinate is within ``reach``
+        (where ``project_numpy`` makes a candidate there, ``_add_replicas``)."""
+        d2 = _dot(D, D)
+        for Di, T in zip(D, self.curve.periods):
+            if T is not None:
+                flipped = Di - T if Di >= 0.0 else Di + T
+                if d2 - Di * Di + flipped * flipped <= reach * reach:
+                    return True
+        return False
 
     def _difference(self, X, xl, points):
         """``x - points`` as lists of floats (to the nearest replica on a torus)."""

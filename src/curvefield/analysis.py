@@ -243,10 +243,11 @@ def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float) -> t
     D = float(res["distance"][0])
     if res["continuum"][0]:  # an arc of closest points: represented by its coarse samples
         s = _continuum_samples(curve, x_P[None], t, res["distance"], tolerance)[1]
-    else:
+        y = x_P - curve.difference(x_P[None], curve._r(s, t))
+    else:  # each on its replica (on a torus two may share s, eq. 62)
         s = res["candidates_s"][0][res["tied"][0]]
+        y = x_P - res["candidates_distance_vector"][0][res["tied"][0]]
     _, d1 = curve._r_ds(s, t)
-    y = x_P - curve.difference(x_P[None], curve._r(s, t))
     return y, d1 / np.linalg.norm(d1, axis=-1, keepdims=True), D
 
 
@@ -268,7 +269,9 @@ def singular_constant(curve: Curve, x_P: ArrayLike, t: float = 0.0, tolerance: f
     if x.ndim != 1:
         raise ValueError(f"x_P must be one point of shape ({curve.dim},), got shape {x.shape}")
     y, T, D = _closest_set(curve, x, as_time(t), as_nonnegative(tolerance, "tolerance"))
-    diff = curve.difference(y[None, :, :], y[:, None, :])  # diff[i, j] = y_j - y_i
+    # diff[i, j] = y_j - y_i in R^n: the points are on their replicas (Appendix), which
+    # are as far apart as the replicated curve C_rep has them
+    diff = y[None, :, :] - y[:, None, :]
     num = 2.0 * D * np.abs(np.einsum("ijk,ik->ij", diff, T))
     den = np.einsum("ijk,ijk->ij", diff, diff)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -261,7 +261,8 @@ class VectorField:
                 if fast["ambiguous"].any():
                     fast = {k: np.array(v) for k, v in fast.items()}  # writable copies
                     self._choose_by_previous(X, t, prev, fast, fast)
-                for k in ("at_endpoint", "candidates_s", "candidates_distance", "tied", "continuum"):
+                for k in ("at_endpoint", "candidates_s", "candidates_distance", "candidates_distance_vector", "tied",
+                          "continuum"):
                     del fast[k]
             return fast
         return self._sample_numpy(X, t, prev)
@@ -284,16 +285,21 @@ class VectorField:
         return out
 
     def _choose_by_previous(self, X, t, prev, proj, out):
-        """Sec. III item 3: among equally close candidates, the one closest to ``prev``."""
+        """Sec. III item 3: among equally close candidates, the one closest to ``prev``.
+
+        A candidate is its ``s`` and its ``D`` (on a torus, two replicas of one point of
+        the curve are two candidates with the same ``s``, eq. 62).
+        """
         rows, slots = np.nonzero(proj["tied"] & proj["ambiguous"][:, None])
         s = proj["candidates_s"][rows, slots]
+        D = proj["candidates_distance_vector"][rows, slots]
         cont = np.flatnonzero(proj["continuum"])
         if cont.size:  # a continuum of closest points: its coarse samples are candidates
             r_c, s_c = _continuum_samples(self.curve, X[cont], t, proj["distance"][cont], self.tie_tolerance)
             rows = np.concatenate([rows, cont[r_c]])
             s = np.concatenate([s, s_c])
+            D = np.concatenate([D, self.curve.difference(X[cont[r_c]], self.curve._r(s_c, t))])
         Xr = X[rows]
-        D = self.curve.difference(Xr, self.curve._r(s, t))
         ends = self._endpoint_mask(s)
         alt = self._components(Xr, t, s, D, ends)
         score = np.einsum("ij,ij->i", alt["psi"], prev[rows])

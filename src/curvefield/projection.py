@@ -21,7 +21,11 @@ intervals away: a self-intersection), makes the point ``ambiguous``; so does a c
 of closest points: a closed curve all of whose samples are within that level (the centre
 of a circle), or three or more samples within ``FLAT_TOL`` times the curve's size of
 each other's distance (the centre of a circular arc, e.g. of a rounded corner). On a
-torus (``periods``), differences are taken to the nearest replica (eqs. 58-63).
+torus (``periods``), differences are taken to the nearest replica (eqs. 58-63), and
+where a coordinate of ``D`` is at half its period the other replica's closest point is
+a candidate too (eq. 62 has two choices there: the points not in U named after eq. 63);
+two candidates are separate when their closest points ``x - D`` are apart in R^n, so two
+replicas of one point of the curve are.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from numpy.typing import ArrayLike
 
 from . import _compiled
 from ._validate import as_int, as_nonnegative, as_points, as_time
-from .curves.base import Curve
+from .curves.base import Curve, wrap_difference
 
 __all__ = ["Projection", "closest_point"]
 
@@ -41,6 +45,7 @@ REFINE_TOL = 1e-12  # refinement tolerance, relative to the parameter range s1 -
 MAX_WALK = 64  # cap of the bracket walk (it needs a few steps, only far from the curve)
 MAX_REFINE_ITER = 100  # cap of the refinement loop (Newton needs 3-6; bisection alone ~40)
 FLAT_TOL = 1e-12  # samples this close in distance (relative to the curve's size) lie on an arc about x
+REPLICA_REACH = 3.0  # sample spacings beyond the tie level within which another replica is refined
 CHUNK_ELEMENTS = 1 << 21  # distances held at once by the coarse stage (16 MiB)
 
 
@@ -64,6 +69,9 @@ class Projection:
         True where the closest point is an endpoint of an open curve.
     candidates_s, candidates_distance : ndarray, shape B + (K,)
         The refined local candidates, best first; slots without a candidate repeat the best.
+    candidates_distance_vector : ndarray, shape B + (K, n)
+        Each candidate's ``D = x - x*``: on a torus it says which replica the candidate
+        is on (two candidates may share ``s`` on two replicas, eq. 62).
     tied : ndarray of bool, shape B + (K,)
         The candidates equally close as the best one and separate from it (slot 0 is
         the best itself and is always True).
@@ -80,6 +88,7 @@ class Projection:
     at_endpoint: np.ndarray
     candidates_s: np.ndarray
     candidates_distance: np.ndarray
+    candidates_distance_vector: np.ndarray
     tied: np.ndarray
     continuum: np.ndarray
 
@@ -246,14 +255,28 @@ def _flat_minimum(curve, X, pts, d2, lo_d, flat_tol):
     return np.bincount(rows[within], minlength=X.shape[0]) >= 3
 
 
-def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float) -> np.ndarray:
+def difference_near(curve: Curve, X: np.ndarray, points: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
+    """``x - points`` on the replica nearest ``x - ref`` (the representative nearest ``ref``).
+
+    ``ref`` None: the nearest replica (eq. 63), :meth:`Curve.difference`. Otherwise, on a
+    torus, each wrapping coordinate is ``ref_i + wrap(x_i - p_i - ref_i)``: one fixed
+    replica followed continuously along ``s`` (while ``D`` stays within ``T_i / 2`` of
+    ``ref``), as the refinement of a candidate on another replica needs (eq. 62's
+    "either" choice).
+    """
+    if ref is None or curve.periods is None:
+        return curve.difference(X, points)
+    return ref + wrap_difference((X - points) - ref, curve.periods)
+
+
+def _g(curve: Curve, X: np.ndarray, s: np.ndarray, t: float, ref: np.ndarray | None = None) -> np.ndarray:
     """Optimality function ``g(s) = -D(s)^T r'(s)`` (half the s-derivative of |D|^2, eq. 12)."""
     p, d = curve._r_ds(s, t)
-    D = curve.difference(X, p)
+    D = difference_near(curve, X, p, ref)
     return -np.einsum("ij,ij->i", D, d)
 
 
-def _walk_to_sign_change(curve, X, t, a, b, ga, gb):
+def _walk_to_sign_change(curve, X, t, a, b, ga, gb, ref=None):
     """Slide brackets without a sign change of ``g`` towards decreasing distance (in place).
 
     The coarse stage can pick a sample a few intervals away from the minimum when the
@@ -277,14 +300,14 @@ def _walk_to_sign_change(curve, X, t, a, b, ga, gb):
         nb = np.where(lm, a[move], b[move] + w)
         if not curve.closed:
             na, nb = np.maximum(na, s0), np.minimum(nb, s1)
-        g_new = _g(curve, X[move], np.where(lm, na, nb), t)
+        g_new = _g(curve, X[move], np.where(lm, na, nb), t, None if ref is None else ref[move])
         ga_m = np.where(lm, g_new, gb[move])
         gb_m = np.where(lm, ga[move], g_new)
         a[move], b[move], ga[move], gb[move] = na, nb, ga_m, gb_m
 
 
 def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
-           ga: np.ndarray | None = None, gb: np.ndarray | None = None) -> np.ndarray:
+           ga: np.ndarray | None = None, gb: np.ndarray | None = None, ref: np.ndarray | None = None) -> np.ndarray:
     """Minimize ``|x - r(s)|`` over each bracket ``[a, b]`` (one bracket per row of X).
 
     Where ``g`` changes sign on the bracket, its root is found by Newton's method on
@@ -293,12 +316,15 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
     shrinks at every step, so it converges from any start (quadratically near the root:
     3-5 steps from a coarse bracket). Where ``g`` does not change sign, the minimum is at
     the end with the smaller distance (an endpoint of an open curve).
+
+    ``ref (N, n)``: on a torus, the distance is taken to the replica nearest ``x - ref``
+    (:func:`difference_near`) instead of the nearest one: a candidate on another replica.
     """
     a = a.astype(np.float64, copy=True)
     b = b.astype(np.float64, copy=True)
-    ga = _g(curve, X, a, t) if ga is None else ga.copy()
-    gb = _g(curve, X, b, t) if gb is None else gb.copy()
-    _walk_to_sign_change(curve, X, t, a, b, ga, gb)
+    ga = _g(curve, X, a, t, ref) if ga is None else ga.copy()
+    gb = _g(curve, X, b, t, ref) if gb is None else gb.copy()
+    _walk_to_sign_change(curve, X, t, a, b, ga, gb, ref)
     out = np.empty_like(a)
     # No sign change: increasing on the bracket -> min at a; decreasing -> at b.
     inc = ga >= 0.0
@@ -310,6 +336,7 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
         return out
     tol = REFINE_TOL * curve.length_s
     a, b, Xa = a[act], b[act], X[act]
+    Ra = None if ref is None else ref[act]
     # Start from the secant point of the bracket.
     c = a - ga[act] * (b - a) / (gb[act] - ga[act])
     c = np.where((c > a) & (c < b), c, 0.5 * (a + b))
@@ -317,7 +344,7 @@ def refine(curve: Curve, X: np.ndarray, t: float, a: np.ndarray, b: np.ndarray,
     for _ in range(MAX_REFINE_ITER):
         aj, bj, cj = a[live], b[live], c[live]
         p, d1, d2 = curve._r_ds_dss(cj, t)
-        D = curve.difference(Xa[live], p)
+        D = difference_near(curve, Xa[live], p, None if Ra is None else Ra[live])
         g = -np.einsum("ij,ij->i", D, d1)
         gp = np.einsum("ij,ij->i", d1, d1) - np.einsum("ij,ij->i", D, d2)
         # Shrink the bracket around the root: g > 0 means the root is left of c.
@@ -388,27 +415,36 @@ def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 
     D_ref = curve.difference(Xp, curve._r(s_ref, t))
     d_ref = np.linalg.norm(D_ref, axis=-1)
 
-    cand_s = np.zeros((N, K))
-    cand_d = np.full((N, K), np.inf)
+    # Slots 0..K-1: the candidates of the coarse stage; on a torus, K more for those on
+    # the other replica of a coordinate at half a period (eq. 62, _add_replicas).
+    n = curve.dim
+    width = 2 * K if curve.periods is not None else K
+    cand_s = np.zeros((N, width))
+    cand_d = np.full((N, width), np.inf)
+    cand_D = np.zeros((N, width, n))
     cand_s[rows, slots] = s_ref
     cand_d[rows, slots] = d_ref
-    where = np.zeros((N, K), dtype=np.int64)  # the refined row of each (point, slot)
-    where[rows, slots] = np.arange(rows.shape[0])
-    order = np.argsort(cand_d, axis=1, kind="stable")
+    cand_D[rows, slots] = D_ref
+    step_s = float(np.max(np.diff(grid)))
+    if curve.periods is not None:
+        d0 = np.min(cand_d[:, :K], axis=1)
+        reach = _tie_level(d0, scale, tie_tolerance, tie_atol) + REPLICA_REACH * spacing
+        _add_replicas(curve, X, t, cand_s, cand_d, cand_D, K, reach, spacing, step_s)
+    order = np.argsort(cand_d, axis=1, kind="stable")[:, :K]
     cand_s = np.take_along_axis(cand_s, order, axis=1)
     cand_d = np.take_along_axis(cand_d, order, axis=1)
-    best_row = np.take_along_axis(where, order[:, :1], axis=1)[:, 0]  # slot 0 is always valid
+    cand_D = np.take_along_axis(cand_D, order[:, :, None], axis=1)
     present = np.isfinite(cand_d)
     s_best = cand_s[:, 0]
     d_best = cand_d[:, 0]
+    D_best = cand_D[:, 0]  # slot 0 is always valid
     # Fill absent slots with the best so that every array is finite.
     cand_s = np.where(present, cand_s, s_best[:, None])
     cand_d = np.where(present, cand_d, d_best[:, None])
+    cand_D = np.where(present[:, :, None], cand_D, D_best[:, None, :])
 
-    D_best = D_ref[best_row]  # = curve.difference(X, curve._r(s_best, t)): the same s
-    d_best = d_ref[best_row]
     level = _tie_level(d_best, scale, tie_tolerance, tie_atol)
-    tied = _ties(curve, t, cand_s, cand_d, present, level, spacing, float(np.max(np.diff(grid))))
+    tied = _ties(curve, cand_s, cand_d, cand_D, present, level, spacing, step_s)
     # A continuum of closest points: every sample of a closed curve within the tie level
     # (the centre of a circle), or three samples as close as each other up to round-off
     # (the centre of a circular arc, a focal point of the curve).
@@ -428,6 +464,7 @@ def project_numpy(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 
         at_endpoint=ends,
         candidates_s=cand_s,
         candidates_distance=cand_d,
+        candidates_distance_vector=cand_D,
         tied=tied,
     )
 
@@ -443,7 +480,21 @@ def _tie_level(d_best, scale, tie_tolerance, tie_atol):
     return d_best + np.maximum(tie_tolerance * scale + 8.0 * eps * d_best, tie_atol)
 
 
-def _ties(curve, t, cand_s, cand_d, present, level, spacing, step_s):
+def _separate(curve, Da, sa, Db, sb, spacing, step_s):
+    """Whether candidates ``(s, D)`` are separate closest points (rows of ``(M, n)``, ``(M,)``).
+
+    Their closest points ``x - D`` more than a sample spacing apart, in R^n: on a torus two
+    replicas of one point of the curve are separate (eq. 62); or the same point far in
+    ``s`` (two branches through a self-intersection).
+    """
+    apart = np.linalg.norm(Da - Db, axis=-1) > spacing
+    ds = np.abs(sa - sb)
+    if curve.closed:
+        ds = np.minimum(ds, curve.length_s - ds)
+    return apart | (ds > 2.0 * step_s)
+
+
+def _ties(curve, cand_s, cand_d, cand_D, present, level, spacing, step_s):
     """Mask ``(N, K)`` of candidates as close as the best and separate from it.
 
     A closed curve all of whose samples are within the level (the centre of a circle)
@@ -459,13 +510,74 @@ def _ties(curve, t, cand_s, cand_d, present, level, spacing, step_s):
     rows, slots = np.nonzero(close)
     if rows.size == 0:
         return tied
-    p_best = curve._r(cand_s[rows, 0], t)
-    p_other = curve._r(cand_s[rows, slots], t)
-    apart = np.linalg.norm(curve.difference(p_other, p_best), axis=-1) > spacing
-    # Two branches through the same point (a self-intersection): same point, far in s.
-    ds = np.abs(cand_s[rows, slots] - cand_s[rows, 0])
-    if curve.closed:
-        ds = np.minimum(ds, curve.length_s - ds)
-    apart |= ds > 2.0 * step_s
+    apart = _separate(curve, cand_D[rows, slots], cand_s[rows, slots], cand_D[rows, 0], cand_s[rows, 0],
+                      spacing, step_s)
     tied[rows[apart], slots[apart]] = True
     return tied
+
+
+def _add_replicas(curve, X, t, cand_s, cand_d, cand_D, K, reach, spacing, step_s):
+    """Candidates on the other replica where a coordinate is near half a period (in place).
+
+    At ``rem(x_i - r_i, T_i) = T_i / 2`` the nearest replica has two choices (eq. 62), and
+    both are closest points (the source of points not in U named after eq. 63). Where the
+    two replicas' closest points are far apart in ``s`` the coarse stage finds both; where
+    they are close (a tangent with a small ``i`` component; the same ``s`` where it is
+    zero, e.g. the whole line ``x_2 = T_2 / 2`` off ``r = (s, 0)``) it sees one. So each
+    candidate ``(s, D)`` whose flipped vector ``D - sign(D_i) T_i e_i`` is within ``reach``
+    gives a candidate on that replica, refined on it (:func:`difference_near`) on
+    ``s +- 2`` sample intervals. Flips compose (a candidate made by flipping ``i`` may
+    flip ``j > i``: a corner of the cell), one pass per coordinate; a new candidate that
+    is not separate (:func:`_separate`) from one made before is dropped. At most ``K``
+    are made per point (slots ``K .. 2K - 1`` of the ``(N, 2K)`` arrays).
+    """
+    periods = np.array([0.0 if T is None else float(T) for T in curve.periods])
+    N, width, n = cand_D.shape
+    made = np.isfinite(cand_d)  # every candidate made so far, kept or dropped
+    count = np.zeros(N, dtype=np.int64)
+    fp, fq = np.nonzero(made[:, :K])  # the pass's candidates to flip: (point, slot)
+    last = np.full(fp.shape[0], -1)  # the last coordinate flipped to make each
+    s0, s1 = curve.s_range
+    cols = np.arange(n)
+    for _ in range(n):  # a pass flips one more coordinate: at most n passes
+        if fp.size == 0:
+            return
+        D = cand_D[fp, fq]
+        flipped = D - np.where(D >= 0.0, periods, -periods)  # coordinate j on the other replica
+        d2 = np.einsum("ij,ij->i", D, D)[:, None] - D * D + flipped * flipped
+        ok = (periods > 0.0) & (cols > last[:, None]) & (d2 <= (reach[fp] ** 2)[:, None])
+        item, j = np.nonzero(ok)  # in the order of the candidates, then of the coordinates
+        if item.size == 0:
+            return
+        p = fp[item]
+        order = np.argsort(p, kind="stable")
+        starts = np.searchsorted(p[order], p[order])
+        rank = np.empty_like(p)
+        rank[order] = np.arange(p.shape[0]) - starts
+        keep = count[p] + rank < K
+        item, j, p, rank = item[keep], j[keep], p[keep], rank[keep]
+        if p.size == 0:
+            return
+        slot = K + count[p] + rank
+        count += np.bincount(p, minlength=N)
+        ref = D[item]
+        ref[np.arange(item.shape[0]), j] = flipped[item, j]
+        s_from = cand_s[fp[item], fq[item]]
+        a, b = s_from - 2.0 * step_s, s_from + 2.0 * step_s
+        if not curve.closed:
+            a, b = np.maximum(a, s0), np.minimum(b, s1)
+        Xp = X[p]
+        s_new = curve.wrap_s(refine(curve, Xp, t, a, b, ref=ref))
+        D_new = difference_near(curve, Xp, curve._r(s_new, t), ref)
+        cand_s[p, slot] = s_new
+        cand_D[p, slot] = D_new
+        cand_d[p, slot] = np.linalg.norm(D_new, axis=-1)
+        made[p, slot] = True
+        # Dropped: not separate from a candidate made before it (in slot order).
+        earlier = made[p] & (np.arange(width)[None, :] < slot[:, None])
+        er, ec = np.nonzero(earlier)
+        same = ~_separate(curve, cand_D[p[er], ec], cand_s[p[er], ec], D_new[er], s_new[er], spacing, step_s)
+        dup = np.zeros(p.shape[0], dtype=bool)
+        dup[er[same]] = True
+        cand_d[p[dup], slot[dup]] = np.inf
+        fp, fq, last = p[~dup], slot[~dup], j[~dup]

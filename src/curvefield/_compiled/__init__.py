@@ -168,7 +168,7 @@ class Kernel:
         return (f"Kernel(kind={self.kind}, n={self.dim}, m={self.m}, closed={self.closed}, "
                 f"dynamic={self.dynamic}, static={self.static}, indexed={self.indexed})")
 
-    def _prologue(self, X, t, K, field):
+    def _prologue(self, X, t, K, field, vectors=False):
         if self.t is not None and t != self.t:
             raise ValueError(f"this kernel was built for t = {self.t!r}, got t = {t!r}; call kernel_for(curve, t)")
         X = np.ascontiguousarray(X, dtype=np.float64)
@@ -177,7 +177,8 @@ class Kernel:
         if lay is None:
             lay = self._layouts[Kc] = _Layout(self.dim, Kc)
         N = X.shape[0]
-        F = np.empty((N, lay.WF_field if field else lay.WF_project))
+        # the candidates' distance vectors only where asked for (K n columns more a row)
+        F = np.empty((N, (lay.WF_field if field else lay.WF_project) + (lay.WF_vectors if vectors else 0)))
         B = np.empty((N, lay.WB_field if field else lay.WB_project), dtype=np.bool_)
         chunks = self._chunks_for(N) if N >= _PARALLEL_MIN else 0
         return X, Kc, lay, F, B, chunks
@@ -186,14 +187,17 @@ class Kernel:
         """The closest points of ``X (N, n)`` at ``t``: the dict of ``projection.project``.
 
         Same arguments, the same keys (``s, point, distance_vector, distance, ambiguous,
-        at_endpoint, candidates_s, candidates_distance, tied, continuum``) and shapes;
+        at_endpoint, candidates_s, candidates_distance, candidates_distance_vector, tied,
+        continuum``) and shapes;
         the arrays are views of two row-per-point buffers. No validation: ``X`` must be
         finite with ``n`` columns, ``t`` and the tolerances floats, ``K >= 1`` an int.
         """
-        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, False)
+        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, False, True)
         self._project_batch(*self._head, *self._tail, *self._index_args, X, float(t), float(tie_tolerance), Kc,
                             float(tie_atol), F, B, chunks)
-        return {k: (B if isb else F)[:, ix] for k, isb, ix in lay.project_keys}
+        out = {k: (B if isb else F)[:, ix] for k, isb, ix in lay.project_keys}
+        out["candidates_distance_vector"] = F[:, lay.cand_D_project].reshape(X.shape[0], Kc, self.dim)
+        return out
 
     def evaluate(self, X, t, v_r: float, gain: int, kf: float, normalized: bool = True, reverse: bool = False,
                  saturate: bool = False, tie_tolerance: float = 1e-8, K: int = 8, tie_atol: float = 0.0,
@@ -214,7 +218,8 @@ class Kernel:
         tie_tolerance, K, tie_atol
             As in :meth:`project`.
         with_candidates : bool
-            Also return ``at_endpoint, candidates_s, candidates_distance, tied, continuum``.
+            Also return ``at_endpoint, candidates_s, candidates_distance,
+            candidates_distance_vector, tied, continuum``.
 
         Returns
         -------
@@ -222,19 +227,22 @@ class Kernel:
             The keys of ``VectorField._sample``: ``psi, convergence, traversal,
             feedforward, eta, distance, tangent, at_end, saturated, ambiguous,
             distance_vector, closest_point, s`` (``distance`` is the field's ``|D|``), plus
-            ``at_endpoint, candidates_s, candidates_distance, tied, continuum`` when
-            ``with_candidates``; and the status bits of
+            ``at_endpoint, candidates_s, candidates_distance, candidates_distance_vector,
+            tied, continuum`` when ``with_candidates``; and the status bits of
             :func:`~curvefield._compiled.field.evaluate_batch` (nonzero: the numpy path
             would raise). Requires ``supports_field``.
         """
         if not self.supports_field:
             raise ValueError("this kernel cannot compute the field (time-varying SampledCurve): use numpy")
-        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
+        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True, with_candidates)
         status = self._evaluate_batch(*self._head, self.static, *self._tail, *self._index_args, X, float(t),
                                       float(tie_tolerance), Kc, float(tie_atol), float(v_r), int(gain), float(kf),
                                       bool(normalized), bool(reverse), bool(saturate), F, B, chunks)
         keys = lay.field_keys_all if with_candidates else lay.field_keys
-        return {k: (B if isb else F)[:, ix] for k, isb, ix in keys}, status
+        out = {k: (B if isb else F)[:, ix] for k, isb, ix in keys}
+        if with_candidates:
+            out["candidates_distance_vector"] = F[:, lay.cand_D_field].reshape(X.shape[0], Kc, self.dim)
+        return out, status
 
     def psi(self, X, t, v_r: float, gain: int, kf: float, normalized: bool, reverse: bool, saturate: bool,
             tie_tolerance: float, K: int):
@@ -252,8 +260,8 @@ _PARALLEL_MIN = 64  # = projection.PARALLEL_MIN_POINTS (checked by the tests); a
 class _Layout:
     """Columns of the output rows (``projection.layout``) as (key, is_bool, index) triples."""
 
-    __slots__ = ("WF_project", "WF_field", "WB_project", "WB_field", "project_keys", "field_keys",
-                 "field_keys_all", "psi")
+    __slots__ = ("WF_project", "WF_field", "WB_project", "WB_field", "WF_vectors", "project_keys", "field_keys",
+                 "field_keys_all", "psi", "cand_D_project", "cand_D_field")
 
     def __init__(self, n, K):
         from .projection import layout
@@ -262,6 +270,7 @@ class _Layout:
         f, b = lay["F"], lay["B"]
         self.WF_project, self.WF_field = lay["WF_project"], lay["WF_field"]
         self.WB_project, self.WB_field = lay["WB_project"], lay["WB_field"]
+        self.WF_vectors = lay["WF_vectors"]
         def cols(names, table, isb, rename=None):
             return [((rename or {}).get(k, k), isb, table[k]) for k in names]
 
@@ -276,6 +285,9 @@ class _Layout:
         self.field_keys = tuple(fld)
         self.field_keys_all = tuple(fld + cand)
         self.psi = f["psi"]
+        # (N, K n) columns, reshaped to the candidates' distance vectors (N, K, n)
+        self.cand_D_project = lay["candidates_distance_vector_project"]
+        self.cand_D_field = lay["candidates_distance_vector_field"]
 
 
 # --------------------------------------------------------------------------------------
@@ -486,7 +498,7 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
     t : float
     with_candidates : bool
         Also return the projection's ``at_endpoint, candidates_s, candidates_distance,
-        tied, continuum`` (what ``_choose_by_previous`` needs).
+        candidates_distance_vector, tied, continuum`` (what ``_choose_by_previous`` needs).
 
     Returns
     -------
@@ -494,7 +506,7 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
         Exactly the keys of ``VectorField._sample`` (``psi, convergence, traversal,
         feedforward, eta, distance, tangent, at_end, saturated, ambiguous,
         distance_vector, closest_point, s``; ``distance`` is the field's ``|D|``, also the
-        projection's), plus the five above when ``with_candidates``. Arrays of shape
+        projection's), plus the six above when ``with_candidates``. Arrays of shape
         ``(N,)`` or ``(N, n)`` (views of two row buffers). None when the curve, the gain
         (not exactly ArctanGain/RationalGain) or the feedforward mode ('resolve' on a
         moving curve) is not supported: use the numpy path.

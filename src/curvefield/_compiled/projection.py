@@ -46,7 +46,7 @@ from ._jit import get_num_threads, njit, prange
 from .curves import KIND_SADDLE, coarse_points, difference_norm2, evaluate, measure_coarse, time_factors, wrap
 
 __all__ = ["project_batch", "chunks_for", "layout", "build_index", "PARALLEL_MIN_POINTS", "INDEX_MIN_SAMPLES",
-           "REFINE_TOL", "MAX_REFINE_ITER", "FLAT_TOL"]
+           "REFINE_TOL", "MAX_REFINE_ITER", "FLAT_TOL", "REPLICA_REACH"]
 
 # The numpy kernel's constants (curvefield.projection), repeated so that this module
 # does not import it; tests check that they agree.
@@ -55,6 +55,7 @@ EPS = 2.220446049250313e-16  # np.finfo(float).eps
 MAX_REFINE_ITER = 100
 MAX_WALK = 64  # projection.MAX_WALK
 FLAT_TOL = 1e-12
+REPLICA_REACH = 3.0  # projection.REPLICA_REACH
 
 #: Batches smaller than this run on the calling thread (no thread launch).
 PARALLEL_MIN_POINTS = 64
@@ -73,6 +74,10 @@ def layout(n: int, K: int) -> dict:
     ``tied (K)``. The field (``evaluate_batch`` only) appends ``psi``, ``convergence``,
     ``traversal``, ``feedforward``, ``tangent`` (n each) and ``eta`` to F, and ``at_end``,
     ``saturated``, ``fast``, ``degenerate`` to B. ``K`` is ``min(max_candidates, m)``.
+    The candidates' distance vectors (``K n`` columns, candidate by candidate) are
+    written only into rows that have room for them: F of ``WF_project + K n`` or
+    ``WF_field + K n`` columns, the vectors last (``candidates_distance_vector_project``
+    and ``_field``); a plain field call does not pay for them.
     """
     f = {"s": 0, "distance": 1, "point": slice(2, 2 + n), "distance_vector": slice(2 + n, 2 + 2 * n),
          "candidates_s": slice(2 + 2 * n, 2 + 2 * n + K),
@@ -83,7 +88,10 @@ def layout(n: int, K: int) -> dict:
     f["eta"] = o + 5 * n
     b = {"ambiguous": 0, "at_endpoint": 1, "continuum": 2, "tied": slice(3, 3 + K),
          "at_end": 3 + K, "saturated": 4 + K, "fast": 5 + K, "degenerate": 6 + K}
-    return dict(F=f, B=b, WF_project=o, WF_field=o + 5 * n + 1, WB_project=3 + K, WB_field=7 + K)
+    w = o + 5 * n + 1
+    return dict(F=f, B=b, WF_project=o, WF_field=w, WB_project=3 + K, WB_field=7 + K, WF_vectors=K * n,
+                candidates_distance_vector_project=slice(o, o + K * n),
+                candidates_distance_vector_field=slice(w, w + K * n))
 
 
 # --------------------------------------------------------------------------------------
@@ -283,23 +291,24 @@ def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2)
 # --------------------------------------------------------------------------------------
 
 @njit(inline="always", **_OPTS)
-def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2):
-    """``g(s) = -D(s)^T r'(s)`` (eq. 12)."""
+def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2):
+    """``g(s) = -D(s)^T r'(s)`` (eq. 12), ``D`` on a torus the representative nearest
+    ``ref`` (zeros: the nearest replica; ``projection.difference_near``)."""
     evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2)
     acc = 0.0
     for j in range(x.shape[0]):
         D = x[j] - r[j]
         if periodic:
-            D = wrap(D, periods[j])
+            D = ref[j] + wrap(D - ref[j], periods[j])
         acc += D * d1[j]
     return -acc
 
 
 @njit(inline="always", **_OPTS)
-def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2,
-            s0, s1):
+def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1,
+            d2, s0, s1):
     """``projection.refine`` for one bracket ``[a, b]`` with ``g(a) = ga``, ``g(b) = gb``,
-    after ``projection._walk_to_sign_change``."""
+    after ``projection._walk_to_sign_change``; ``ref`` as in :func:`_g`."""
     for _ in range(MAX_WALK):
         if ga > 0.0 and (closed or a > s0):
             w = b - a
@@ -307,14 +316,14 @@ def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed,
             a = a - w
             if not closed:
                 a = max(a, s0)
-            ga = _g(x, a, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+            ga = _g(x, a, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2)
         elif gb < 0.0 and (closed or b < s1):
             w = b - a
             a, ga = b, gb
             b = b + w
             if not closed:
                 b = min(b, s1)
-            gb = _g(x, b, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+            gb = _g(x, b, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2)
         else:
             break
     if ga >= 0.0:
@@ -333,7 +342,7 @@ def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed,
         for j in range(n):
             D = x[j] - r[j]
             if periodic:
-                D = wrap(D, periods[j])
+                D = ref[j] + wrap(D - ref[j], periods[j])
             g += D * d1[j]
             q1 += d1[j] * d1[j]
             q2 += D * d2[j]
@@ -352,6 +361,46 @@ def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed,
         if done:
             break
     return min(max(c, a), b)
+
+
+@njit(inline="always", **_OPTS)
+def _insert_sorted(dq, sq, e, count, cd, cs, perm):
+    """Stable insertion of candidate ``e`` (distance ``dq``, parameter ``sq``) into the
+    ``count`` sorted entries of ``cd, cs, perm`` (after those as close: numpy's stable sort)."""
+    pos = count
+    while pos > 0 and cd[pos - 1] > dq:
+        cd[pos] = cd[pos - 1]
+        cs[pos] = cs[pos - 1]
+        perm[pos] = perm[pos - 1]
+        pos -= 1
+    cd[pos] = dq
+    cs[pos] = sq
+    perm[pos] = e
+
+
+@njit(inline="always", **_OPTS)
+def _separate(cD, a, b, sa, sb, spacing, step_s, closed, L):
+    """``projection._separate`` for candidates ``a`` and ``b`` (rows of ``cD``): their
+    closest points ``x - D`` more than ``spacing`` apart in R^n, or far in ``s``."""
+    acc = 0.0
+    for j in range(cD.shape[1]):
+        v = cD[a, j] - cD[b, j]
+        acc += v * v
+    if math.sqrt(acc) > spacing:
+        return True
+    ds = abs(sa - sb)
+    if closed:
+        ds = min(ds, L - ds)
+    return ds > 2.0 * step_s
+
+
+@njit(inline="always", **_OPTS)
+def _largest_step(grid):
+    """``max(diff(grid))``."""
+    step = 0.0
+    for k in range(grid.shape[0] - 1):
+        step = max(step, grid[k + 1] - grid[k])
+    return step
 
 
 @njit(**_OPTS)
@@ -828,7 +877,9 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
     the curve (``|a|`` >> its size) the slack is wider and more nodes are visited; the
     result is unchanged.
     """
-    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work = scr
+    d2buf, near, cidx, cd2, cs, cd, perm, cD, cR, work, cS, lastj, dropped = scr
+    zero = work[4]  # ref of the nearest replica (see _g)
+    zero[:] = 0.0
     m = grid.shape[0]
     n = X.shape[1]
     L = s1 - s0
@@ -837,6 +888,9 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
     d2 = work[3]
     margin = 1.25 * spacing + tie_atol
     flat_tol = FLAT_TOL * scale
+    # rows with room for the candidates' distance vectors (see layout)
+    o = 2 + 2 * n + 2 * K
+    with_vectors = F.shape[1] == o + K * n or F.shape[1] == o + 5 * n + 1 + K * n
 
     for i in range(lo, hi):  # the loop is here: a call counts a reference to each array argument
         x = X[i]
@@ -879,23 +933,23 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
         for q in range(nc):
             k = cidx[q]
             sk = grid[k]
-            g_k = _g(x, sk, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+            g_k = _g(x, sk, tf, kind, params, knots, coef, offset, closed, periods, periodic, zero, r, d1, d2)
             if g_k <= 0.0:  # the minimum lies right of the sample
                 if closed:
                     hi = grid[k + 1] if k < m - 1 else grid[0] + L
                 else:
                     hi = grid[k + 1] if k < m - 1 else grid[m - 1]
-                g_hi = _g(x, hi, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+                g_hi = _g(x, hi, tf, kind, params, knots, coef, offset, closed, periods, periodic, zero, r, d1, d2)
                 a, b, ga, gb = sk, hi, g_k, g_hi
             else:
                 if closed:
                     lo = grid[k - 1] if k > 0 else grid[m - 1] - L
                 else:
                     lo = grid[k - 1] if k > 0 else grid[0]
-                g_lo = _g(x, lo, tf, kind, params, knots, coef, offset, closed, periods, periodic, r, d1, d2)
+                g_lo = _g(x, lo, tf, kind, params, knots, coef, offset, closed, periods, periodic, zero, r, d1, d2)
                 a, b, ga, gb = lo, sk, g_lo, g_k
             sq = _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic,
-                         r, d1, d2, s0, s1)
+                         zero, r, d1, d2, s0, s1)
             sq = _wrap_s(sq, s0, s1, closed)
             # D = x - r(s) to the nearest replica, kept with r for the best and the ties
             evaluate(kind, params, knots, coef, offset, closed, sq, tf, cR[q], d1, d2)
@@ -906,31 +960,90 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
                     D = wrap(D, periods[j])
                 cD[q, j] = D
                 acc += D * D
-            dq = math.sqrt(acc)
-            # stable insertion sort by distance
-            pos = q
-            while pos > 0 and cd[pos - 1] > dq:
-                cd[pos] = cd[pos - 1]
-                cs[pos] = cs[pos - 1]
-                perm[pos] = perm[pos - 1]
-                pos -= 1
-            cd[pos] = dq
-            cs[pos] = sq
-            perm[pos] = q
+            cS[q] = sq
+            _insert_sorted(math.sqrt(acc), sq, q, q, cd, cs, perm)
+        nt = nc  # candidates in the sorted list
+
+        # ----- on a torus, candidates on the other replica (numpy's _add_replicas) -----
+        if periodic:
+            reach = cd[0] + max(tie_tolerance * scale + 8.0 * EPS * cd[0], tie_atol) + REPLICA_REACH * spacing
+            ref = work[5]
+            nr = 0  # made, kept or dropped (storage K + i)
+            head = 0  # the queue: the coarse candidates 0..nc-1, then the ones made here, in order
+            while head < nc + nr:  # at most nc + K items
+                item = head if head < nc else K + head - nc
+                head += 1
+                if item >= K and dropped[item - K] != 0:
+                    continue
+                first = 0 if item < K else lastj[item - K] + 1
+                for j in range(first, n):
+                    if nr >= K:
+                        break
+                    T = periods[j]
+                    if not T > 0.0:
+                        continue
+                    Dj = cD[item, j]
+                    flipped = Dj - T if Dj >= 0.0 else Dj + T
+                    acc = 0.0
+                    for jj in range(n):
+                        acc += cD[item, jj] * cD[item, jj]
+                    acc = acc - Dj * Dj + flipped * flipped
+                    if not acc <= reach * reach:
+                        continue
+                    for jj in range(n):
+                        ref[jj] = cD[item, jj]
+                    ref[j] = flipped
+                    if step_s < 0.0:
+                        step_s = _largest_step(grid)
+                    a = cS[item] - 2.0 * step_s
+                    b = cS[item] + 2.0 * step_s
+                    if not closed:
+                        a = max(a, s0)
+                        b = min(b, s1)
+                    ga = _g(x, a, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2)
+                    gb = _g(x, b, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2)
+                    sq = _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods,
+                                 periodic, ref, r, d1, d2, s0, s1)
+                    sq = _wrap_s(sq, s0, s1, closed)
+                    e = K + nr
+                    evaluate(kind, params, knots, coef, offset, closed, sq, tf, cR[e], d1, d2)
+                    acc = 0.0
+                    for jj in range(n):
+                        D = x[jj] - cR[e, jj]
+                        D = ref[jj] + wrap(D - ref[jj], periods[jj])
+                        cD[e, jj] = D
+                        acc += D * D
+                    cS[e] = sq
+                    lastj[nr] = j
+                    # dropped: not separate from a candidate made before it
+                    dup = False
+                    for w in range(nc + nr):
+                        f = w if w < nc else K + w - nc
+                        if not _separate(cD, f, e, cS[f], sq, spacing, step_s, closed, L):
+                            dup = True
+                            break
+                    dropped[nr] = 1 if dup else 0
+                    nr += 1
+                    if not dup:
+                        _insert_sorted(math.sqrt(acc), sq, e, nt, cd, cs, perm)
+                        nt += 1
+        nk = nt if nt < K else K  # the candidates output
 
         s_best = cs[0]
         o_cs = 2 + 2 * n
         o_cd = o_cs + K
+        b0 = perm[0]
         for q in range(K):
-            if q < nc:
-                frow[o_cs + q] = cs[q]
-                frow[o_cd + q] = cd[q]
-            else:
-                frow[o_cs + q] = s_best
-                frow[o_cd + q] = cd[0]
+            frow[o_cs + q] = cs[q] if q < nk else s_best
+            frow[o_cd + q] = cd[q] if q < nk else cd[0]
+        if with_vectors:  # the last K n columns (see layout)
+            o_cD = frow.shape[0] - K * n
+            for q in range(K):
+                e = perm[q] if q < nk else b0
+                for j in range(n):
+                    frow[o_cD + q * n + j] = cD[e, j]
 
         # ----- the best candidate, ties, continuum, endpoints -----
-        b0 = perm[0]
         d_best = cd[0]
         frow[0] = s_best
         frow[1] = d_best
@@ -942,17 +1055,10 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
         brow[3] = True
         for q in range(1, K):
             tq = False
-            if q < nc and cd[q] <= level_tie:
-                tq = math.sqrt(difference_norm2(cR[perm[q]], cR[b0], periods, periodic)) > spacing
-                if not tq:  # two branches through the same point: same point, far in s
-                    if step_s < 0.0:
-                        step_s = 0.0
-                        for k in range(m - 1):
-                            step_s = max(step_s, grid[k + 1] - grid[k])
-                    ds = abs(cs[q] - cs[0])
-                    if closed:
-                        ds = min(ds, L - ds)
-                    tq = ds > 2.0 * step_s
+            if q < nk and cd[q] <= level_tie:
+                if step_s < 0.0:
+                    step_s = _largest_step(grid)
+                tq = _separate(cD, perm[q], b0, cs[q], cs[0], spacing, step_s, closed, L)
             brow[3 + q] = tq
             any_tied = any_tied or tq
         if index is None:
@@ -975,15 +1081,23 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
 
 @njit(**_OPTS)
 def scratch(m, K, n):
-    """Per-thread scratch of :func:`project_points`, as views of two buffers."""
-    fb = np.empty(m + 3 * K + 2 * K * n + 4 * n)
-    ib = np.empty(m + 2 * K, dtype=np.int64)
-    o = m + 3 * K
-    cD = fb[o:o + K * n].reshape((K, n))
-    cR = fb[o + K * n:o + 2 * K * n].reshape((K, n))
-    work = fb[o + 2 * K * n:].reshape((4, n))
-    return (fb[:m], ib[:m], ib[m:m + K], fb[m:m + K], fb[m + K:m + 2 * K], fb[m + 2 * K:m + 3 * K],
-            ib[m + K:m + 2 * K], cD, cR, work)
+    """Per-thread scratch of :func:`project_points`, as views of two buffers.
+
+    ``(d2buf (m), near (m), cidx (K), cd2 (K), cs (2K), cd (2K), perm (2K), cD (2K, n),
+    cR (2K, n), work (6, n), cS (2K), lastj (K), dropped (K))``: candidates ``0..K-1``
+    are the coarse stage's, ``K..2K-1`` those on other torus replicas.
+    """
+    K2 = 2 * K
+    fb = np.empty(m + K + 3 * K2 + 2 * K2 * n + 6 * n)
+    ib = np.empty(m + 3 * K + K2, dtype=np.int64)
+    o = m + K + 2 * K2
+    cD = fb[o:o + K2 * n].reshape((K2, n))
+    cR = fb[o + K2 * n:o + 2 * K2 * n].reshape((K2, n))
+    w = o + 2 * K2 * n
+    work = fb[w:w + 6 * n].reshape((6, n))
+    cS = fb[w + 6 * n:w + 6 * n + K2]
+    return (fb[:m], ib[:m], ib[m:m + K], fb[m:m + K], fb[m + K:m + K + K2], fb[m + K + K2:m + K + 2 * K2],
+            ib[m + K:m + K + K2], cD, cR, work, cS, ib[m + K + K2:m + 2 * K + K2], ib[m + 2 * K + K2:m + 3 * K + K2])
 
 
 @njit(**_OPTS)
