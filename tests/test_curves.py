@@ -453,6 +453,100 @@ def test_closed_sampled_curve_accepts_a_repeated_last_point():
     np.testing.assert_array_equal(a.derivative(u), b.derivative(u))
 
 
+# ----- near-duplicate points: merged or rejected, and a stable spline -----
+CHORD_RATIO = 1e-3  # the shortest chord allowed, relative to its neighbours (curves.sampled.MIN_CHORD_RATIO)
+
+
+def _move(a, b, m=20_001):
+    """An upper bound of how far curve b is from curve a: max |r_a(u) - r_b(u)| over u."""
+    u = np.linspace(0.0, 1.0, m)
+    return float(np.max(np.linalg.norm(a.evaluate(u) - b.evaluate(u), axis=-1)))
+
+
+def _perturbed(points, size, seed):
+    """The points moved by random vectors of norm <= 1e-9 of the curve's size."""
+    rng = np.random.default_rng(seed)
+    e = rng.normal(size=points.shape)
+    e *= (1e-9 * size * rng.uniform(0.0, 1.0, (points.shape[0], 1))) / np.linalg.norm(e, axis=-1, keepdims=True)
+    return points + e
+
+
+@pytest.mark.parametrize("gap", [1e-10, 3.6e-10, 1e-12])
+def test_closing_point_near_the_first_is_merged(gap):
+    """A closing point 3.6e-10 from the first of a radius-2 circle used to bend it by 9e-3
+    (the command off by 0.03): it is the first point again, and is dropped."""
+    from curvefield import ArctanGain, VectorField
+
+    pts = circle_points(100, 2.0)
+    plain = SampledCurve(pts)
+    for direction in ([1.0, 0.0], [0.0, 1.0], [-0.6, 0.8]):  # radial, tangential, oblique
+        closing = SampledCurve(np.vstack([pts, pts[:1] + gap * np.array(direction)]))
+        np.testing.assert_array_equal(closing.points, plain.points)
+        assert _move(plain, closing) == 0.0
+    X = np.random.default_rng(4).uniform(-3.0, 3.0, (200, 2))
+    f0, f1 = (VectorField(c, 1.0, ArctanGain(1.0)) for c in (plain, closing))
+    np.testing.assert_array_equal(f1(X), f0(X))
+
+
+def test_consecutive_points_closer_than_the_tolerance_are_rejected_naming_them():
+    pts = circle_points(100, 2.0)
+    twin = np.vstack([pts[:6], pts[5:6] + [1e-10, 0.0], pts[6:]])
+    with pytest.raises(DegenerateCurveError, match=r"points\[5\] and points\[6\] are 1e-10 apart"):
+        SampledCurve(twin)
+    with pytest.raises(DegenerateCurveError, match=r"points\[5\] and points\[6\]"):
+        SampledCurve(twin, closed=False)
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_a_chord_too_short_for_the_spline_is_rejected_naming_its_points(closed):
+    """A chord d next to one h: the spline turns to the chord's direction, and the curve's
+    sensitivity to the points grows like h / d; below CHORD_RATIO h it is an error."""
+    from curvefield.curves import sampled
+
+    assert sampled.MIN_CHORD_RATIO == CHORD_RATIO
+    pts = circle_points(60, 2.0)
+    h = float(np.linalg.norm(pts[1] - pts[0]))
+    radial = pts[10] / np.linalg.norm(pts[10])
+    for ratio, ok in ((0.5 * CHORD_RATIO, False), (2.0 * CHORD_RATIO, True)):
+        bad = np.vstack([pts[:11], pts[10:11] + ratio * h * radial, pts[11:]])
+        if ok:
+            SampledCurve(bad, closed=closed)
+        else:
+            with pytest.raises(DegenerateCurveError, match=r"too close for the spline: points\[10\] and points\[11\]"):
+                SampledCurve(bad, closed=closed)
+    # the closing chord of a closed curve is checked too
+    with pytest.raises(DegenerateCurveError, match=r"points\[60\] and points\[0\]"):
+        SampledCurve(np.vstack([pts, pts[:1] + 1e-5 * radial]))
+
+
+def _stability_cases():
+    """Point sets that are accepted: a circle with a near-duplicate closing point, the worst
+    chord allowed (just above CHORD_RATIO, radial), an open spiral in 3-D, a torus loop."""
+    circle = circle_points(100, 2.0)
+    h = float(np.linalg.norm(circle[1] - circle[0]))
+    worst = np.vstack([circle[:1], circle[:1] * (1.0 + 1.05 * CHORD_RATIO * h / 2.0), circle[1:]])
+    u = np.linspace(0.0, 3.0, 80)
+    spiral = np.stack([np.cos(2 * u) * (1 + u), np.sin(2 * u) * (1 + u), 0.5 * u], axis=-1)
+    th = np.linspace(0.0, TWO_PI, 70, endpoint=False)
+    loop = np.stack([6.0 + 1.2 * np.cos(th), 0.2 + 0.9 * np.sin(th)], axis=-1)
+    return {
+        "closing-duplicate": (np.vstack([circle, circle[:1] + [3.6e-10, 0.0]]), dict()),
+        "worst-chord": (worst, dict()),
+        "open-spiral-3d": (spiral, dict(closed=False)),
+        "torus-loop": (loop, dict(periods=(TWO_PI, TWO_PI))),
+    }
+
+
+@pytest.mark.parametrize("name", list(_stability_cases()))
+def test_points_perturbed_by_1e9_of_the_size_move_the_curve_by_at_most_1e6(name):
+    points, kw = _stability_cases()[name]
+    curve = SampledCurve(points, **kw)
+    size = float(np.max(np.ptp(points, axis=0)))
+    for seed in range(3):
+        moved = SampledCurve(_perturbed(points, size, seed), **kw)
+        assert _move(curve, moved) <= 1e-6 * size, (name, seed, _move(curve, moved) / size)
+
+
 @pytest.mark.parametrize("closed", [True, False])
 def test_from_waypoints_passes_through_waypoints(closed):
     w = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [1.0, 4.0], [-1.0, 2.0]])

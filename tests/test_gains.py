@@ -280,12 +280,68 @@ def test_custom_gain_accepts_other_g_types():
     CustomGain(lambda D: D / (1 + D))
 
 
+def test_custom_gain_may_stay_below_1():
+    """Def. 5 asks for values in [0, 1], not for a limit of 1: G = 0.5 tanh(D) is G-type,
+    with H = sqrt(1 - G^2) (Def. 6) and G^-1(y) = artanh(2 y) for y < 1/2."""
+    from curvefield import AssumptionError, VectorField
+    from curvefield.analysis import ultimate_bound
+    from curvefield.curves import circle
+
+    g = CustomGain(lambda D: 0.5 * np.tanh(D))
+    D = np.array([0.0, 0.1, 1.0, 5.0, 40.0, 1e6])
+    np.testing.assert_allclose(g.G(D), 0.5 * np.tanh(D), rtol=2 * EPS)
+    np.testing.assert_allclose(g.H(D), np.sqrt(1.0 - 0.25 * np.tanh(D) ** 2), rtol=4 * EPS)
+    y = np.array([0.0, 0.1, 0.25, 0.45])
+    np.testing.assert_allclose(g.inverse(y), np.arctanh(2.0 * y), rtol=1e-13)
+    with pytest.raises(ValueError, match="not reached"):
+        g.inverse(0.6)
+    # the tube of eq. (32) exists while Delta_u / (v_r - v_m) < sup G = 1/2
+    assert ultimate_bound(g, 1.0, 0.0, 0.3) == pytest.approx(np.arctanh(0.6), rel=1e-13)
+    with pytest.raises(AssumptionError, match="eq. 32"):
+        ultimate_bound(g, 1.0, 0.0, 0.6)
+    f = VectorField(circle(2.0), 1.5, g)
+    X = np.array([[4.0, 0.0], [0.3, -0.2], [2.0, 2.0]])
+    np.testing.assert_allclose(np.linalg.norm(f(X), axis=-1), 1.5, rtol=1e-12)  # eq. 24
+
+
+@pytest.mark.parametrize("fn", [
+    lambda D: np.sqrt(D) / (1.0 + np.sqrt(D)),                  # the issue's example: slope sqrt(D)^-1 at 0
+    lambda D: 2.0 / np.pi * np.arctan(3.0 * np.sqrt(D)),         # UAIBot's gain (alpha sqrt(D))
+    lambda D: D**0.9 / (1.0 + D**0.9),                           # a milder power
+    lambda D: 0.45 * np.tanh(D) + 0.025 * (np.cbrt(np.tanh(D - 1.0)) + np.cbrt(np.tanh(1.0))),  # cusp at D = 1
+    lambda D: 0.45 * np.tanh(D) + 0.025 * (np.sign(D - 10.0) * np.sqrt(np.abs(np.tanh(D - 10.0)))
+                                           + np.sqrt(np.tanh(10.0))),  # square-root cusp at D = 10
+], ids=["sqrt-over-1-plus-sqrt", "atan-sqrt", "power-0.9", "cusp-cbrt-at-1", "cusp-sqrt-at-10"])
+def test_custom_gain_rejects_a_gain_that_is_not_lipschitz(fn):
+    """Def. 5 asks for a Lipschitz G (the comparison lemma of Prop. 2 needs it). Each of
+    these is increasing, in [0, 1], with G(0) = 0, and has an unbounded slope somewhere."""
+    D = np.geomspace(1e-6, 1e6, 200)
+    g = fn(D)
+    assert fn(np.zeros(1))[0] == 0.0 and np.all(np.diff(g) >= 0) and g.max() <= 1.0  # the other properties hold
+    with pytest.raises(ValueError, match="Lipschitz"):
+        CustomGain(fn)
+
+
+@pytest.mark.parametrize("fn", [
+    lambda D: 2.0 / np.pi * np.arctan(1e6 * D),   # steep (slope 6.4e5 at 0) but Lipschitz
+    lambda D: 2.0 / np.pi * np.arctan(1e-6 * D),  # slow: never near 1 on the checked range
+    lambda D: D / (D + 1e-3),
+    lambda D: 1.0 - np.exp(-D),                   # cancellation near 0 (rounding ~1e-16 / D)
+    lambda D: np.tanh(D) ** 2,                    # zero slope at 0
+    lambda D: 0.3 * (1.0 - np.exp(-D)),
+    lambda D: 0.5 * (np.tanh(50.0 * (D - 3.0)) + np.tanh(150.0)) / (1.0 + np.tanh(150.0)) + 0.01 * np.tanh(D),
+], ids=["steep", "slow", "rational-small-k", "one-minus-exp", "tanh-squared", "below-1", "sharp-sigmoid"])
+def test_custom_gain_accepts_lipschitz_gains(fn):
+    CustomGain(fn)
+
+
 @pytest.mark.parametrize(
     "fn, match",
     [
         (lambda D: 0.5 + 0.5 * np.tanh(D), r"G\(0\) must be 0"),
         (lambda D: np.tanh(D) + 1e-6, r"G\(0\) must be 0"),
         (lambda D: np.minimum(D, 0.5), "strictly increasing"),
+        (lambda D: np.minimum(D, 1.0), "strictly increasing"),  # a plateau at 1 is still a plateau
         (lambda D: np.tanh(D) * np.exp(-D), "strictly increasing"),  # rises then falls
         (lambda D: np.sin(D) ** 2, "strictly increasing"),
         (lambda D: 2 * np.tanh(D), r"\[0, 1\]"),
@@ -296,7 +352,7 @@ def test_custom_gain_accepts_other_g_types():
         (lambda D: np.tanh(D)[:5], "vectorized"),
         (lambda D: np.tanh(D)[:, None] * np.ones(2), "vectorized"),
     ],
-    ids=["G0-half", "G0-offset", "flat", "rise-fall", "oscillating", "above-1", "negative",
+    ids=["G0-half", "G0-offset", "flat", "flat-at-1", "rise-fall", "oscillating", "above-1", "negative",
          "nan", "inf", "scalar-output", "short-output", "2d-output"],
 )
 def test_custom_gain_rejects_non_g_type(fn, match):

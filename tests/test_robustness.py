@@ -335,7 +335,7 @@ def test_sharp_curve_does_not_diverge():
 def test_sharp_curve_is_reported():
     res = _sharp_run()
     assert res.distance[-1] > 50e-3  # the failure the report should mention
-    assert res.status != "success" or "dt" in res.message, (res.status, res.message)
+    assert res.status == "step too coarse" and "reduce dt" in res.message, (res.status, res.message)
 
 
 # ======================================================================================

@@ -231,6 +231,39 @@ def test_adversarial_beyond_assumption_5_is_infeasible_and_still_runs():
     assert np.all(np.diff(r.distance) >= -1e-12)  # the robot is pushed away (rounding only)
 
 
+@pytest.mark.parametrize("dt, coarse", [(0.1, False), (0.19, False), (0.21, True), (0.5, True)])
+def test_step_longer_than_the_curves_radius_has_its_own_status(dt, coarse):
+    """A step v_r dt longer than the radius of curvature (0.2 on circle(0.2)) cannot resolve
+    the curve: status 'step too coarse', not 'infeasible' (no assumption of the paper
+    fails: the curve is static, there is no disturbance)."""
+    field = VectorField(circle(0.2), v_r=1.0, gain=ArctanGain(1.0))
+    r = simulate_integrator(field, [1.0, 0.0], 2.0, dt=dt)
+    assert r.status in STATUSES
+    if not coarse:
+        assert r.status == "success", r.message
+        return
+    assert r.status == "step too coarse" and not r.success
+    assert f"v_r dt = {dt:.3g}" in r.message and "radius of curvature (median 0.2 " in r.message
+    assert "reduce dt" in r.message and "Assumption" not in r.message
+    assert r.t[-1] == pytest.approx(2.0)  # simulated to the end all the same
+
+
+def test_coarse_step_and_a_failing_assumption_is_infeasible_naming_both():
+    field = VectorField(circle(0.2), v_r=1.0, gain=ArctanGain(1.0))
+    r = simulate_integrator(field, [1.0, 0.0], 1.0, dt=0.5, disturbance=Adversarial(1.0))
+    assert r.status == "infeasible"
+    assert "Assumption 5" in r.message and "radius of curvature" in r.message
+
+
+def test_gain_below_the_disturbance_ratio_is_infeasible_not_an_exception():
+    """G = 0.5 tanh(D) never reaches Delta_u / v_r = 0.6: no tube (eq. 32), reported as data."""
+    from curvefield import CustomGain
+
+    field = VectorField(circle(2.0), v_r=1.0, gain=CustomGain(lambda D: 0.5 * np.tanh(D)))
+    r = simulate_integrator(field, [4.0, 0.0], 1.0, dt=DT, disturbance=BoundedRandom(0.6), seed=1)
+    assert r.status == "infeasible" and "eq. 32" in r.message and r.tube_radius is None
+
+
 def test_curve_faster_than_the_robot_is_infeasible_without_an_exception():
     # A circle translating at 2 m/s, robot at v_r = 1: Assumption 3 fails. Its local
     # speed is exactly 2 (the translation is normal to the circle at (1, 0)); passing it

@@ -279,6 +279,14 @@ def test_a_run_that_ends_before_T_is_short():
     assert r["status"] == "short" and r["max_distance"] is None and r["max_distance_after_entry"] == 0.9
 
 
+def test_a_run_with_steps_too_coarse_is_failed_not_infeasible():
+    """The integration could not resolve the curve: Prop. 3 is not tested, and no assumption fails."""
+    t = np.arange(6.0)
+    r = _assess(_row(), _Run(t, [2.0, 0.9, 0.5, 0.4, 0.3, 0.2], status="step too coarse"), tube=1.0, v_m=0.0,
+                delta_u=0.5, t0=0.0)
+    assert r["status"] == "failed" and r["sim_status"] == "step too coarse"
+
+
 def test_infeasible_settings_give_infeasible_rows():
     spec = dict(SMALL, curves=SMALL["curves"][:1], gains="arctan", v_r=1.0, delta_u=1.2,
                 disturbance={"model": "random", "fraction": 0.5}, seeds=1)

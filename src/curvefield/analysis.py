@@ -127,7 +127,10 @@ def ultimate_bound(gain: GainLike, v_r: float, v_m: float, delta_u: float) -> fl
     Raises
     ------
     AssumptionError
-        If ``v_m >= v_r`` (Assumption 3) or ``delta_u >= v_r - v_m`` (Assumption 5).
+        If ``v_m >= v_r`` (Assumption 3) or ``delta_u >= v_r - v_m`` (Assumption 5), or
+        if ``G`` never reaches ``delta_u / (v_r - v_m)`` (a G-type gain may stay below 1,
+        e.g. ``0.5 tanh(D)``: then no distance balances the disturbance, and there is no
+        tube).
 
     Examples
     --------
@@ -144,7 +147,14 @@ def ultimate_bound(gain: GainLike, v_r: float, v_m: float, delta_u: float) -> fl
             f"delta_u = {du} must be smaller than v_r - v_m = {v_r - v_m} (Assumption 5): "
             "the disturbance can cancel the field and no tube is guaranteed"
         )
-    return float(g.inverse(du / (v_r - v_m)))
+    y = du / (v_r - v_m)
+    try:
+        return float(g.inverse(y))
+    except ValueError as exc:  # y at or above sup G: eq. (32) has no solution
+        raise AssumptionError(
+            f"delta_u / (v_r - v_m) = {y:.6g} is not reached by the gain's G (its values stay below it): "
+            f"no distance where the convergence term outweighs the disturbance, so no tube (eq. 32); {exc}"
+        ) from exc
 
 
 def entry_time(D0: float, t0: float, delta_u: float, max_disturbance: float) -> float:

@@ -142,6 +142,24 @@ class RationalGain(Gain):
 # Distances at which a user's G is checked for the G-type properties: from far below to
 # far above any robot's scale, geometric so that both the slope at 0 and the tail count.
 _CHECK_GRID = np.concatenate(([0.0], np.geomspace(1e-6, 1e6, 241)))
+# Where G stops changing on the grid (rounded to its limit), the value before must already
+# be this close to it (relative): the float saturation of an increasing function, not a
+# plateau (which breaks "strictly increasing", Def. 5).
+_SATURATION = 1e-9
+# Lipschitz at 0: G(D) / D at D = 1e-6, 1e-7, ... while G(D) >= _RESOLVED (so that even a
+# formula with cancellation, like 1 - exp(-D), keeps ~4 digits); over the last
+# _DECADES decades it must not grow faster than D^-_GROWTH (sqrt(D) grows like D^-1/2).
+_ZERO_PROBE = 10.0 ** -np.arange(6.0, 41.0)
+_RESOLVED = 1e-12
+_DECADES = 4
+_GROWTH = 0.05
+# Lipschitz elsewhere: every interval of the grid is halved up to _ZOOM times (towards the
+# steeper half, while the change of G over the interval is at least _ZOOM_RESOLVED, far
+# above rounding); a vertical tangent makes the slope keep growing, by more than
+# _ZOOM_GROWTH over the last 10 halvings (a square-root cusp: 2^5).
+_ZOOM = 60
+_ZOOM_RESOLVED = 1e-9
+_ZOOM_GROWTH = 4.0
 
 
 @dataclass(frozen=True)
@@ -162,9 +180,19 @@ class CustomGain(Gain):
     Raises
     ------
     ValueError
-        If ``G`` is not G-type on a geometric grid of distances in ``[1e-6, 1e6]``:
-        ``G(0) != 0``, a value outside ``[0, 1]``, a non-finite value, or not strictly
-        increasing (up to float resolution where ``G`` has saturated at 1).
+        If ``G`` is not G-type (Def. 5: ``G: R+ -> [0, 1]``, Lipschitz, strictly
+        increasing, ``G(0) = 0``) on a geometric grid of distances in ``[1e-6, 1e6]``:
+        ``G(0) != 0``, a value outside ``[0, 1]``, a non-finite value, not strictly
+        increasing (up to float resolution where ``G`` has saturated at its limit, which
+        may be below 1: ``0.5 tanh(D)`` is G-type), or not Lipschitz: ``G(D) / D``
+        growing without bound as ``D -> 0`` (``sqrt(D) / (1 + sqrt(D))``), or a slope
+        that keeps growing on ever smaller intervals (a vertical tangent).
+
+    Notes
+    -----
+    A numerical check of a few hundred values: it cannot prove the properties, only
+    catch the usual ways to miss them (a power ``D^p``, ``p < 1``, at 0; a cusp; a
+    plateau; a bump; values above 1).
     """
 
     function: Callable = field(repr=False)
@@ -196,15 +224,8 @@ class CustomGain(Gain):
                 f"function is not a G-type gain: values must lie in [0, 1], got range "
                 f"[{g.min()}, {g.max()}]"
             )
-        # Strictly increasing, except where G has saturated at 1 within float resolution.
-        steps = np.diff(g)
-        unsaturated = g[:-1] < 1.0 - 1e-12
-        if np.any(steps[unsaturated] <= 0.0):
-            k = int(np.flatnonzero(unsaturated & (steps <= 0.0))[0])
-            raise ValueError(
-                "function is not a G-type gain: it must be strictly increasing, but "
-                f"G({_CHECK_GRID[k]:.3g}) = {g[k]:.6g} >= G({_CHECK_GRID[k + 1]:.3g}) = {g[k + 1]:.6g}"
-            )
+        _check_increasing(g)
+        _check_lipschitz(self.function)
 
     def G(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
@@ -251,6 +272,85 @@ class CustomGain(Gain):
             else:
                 hi = mid
         return 0.5 * (lo + hi)
+
+
+def _values(function: Callable, D: np.ndarray) -> np.ndarray:
+    """``function(D)`` as floats of D's shape (checked like the grid's values)."""
+    g = np.asarray(function(D.copy()), dtype=np.float64)
+    if g.shape != D.shape or not np.all(np.isfinite(g)):
+        raise ValueError(f"function is not a G-type gain: at D in [{D.min():.3g}, {D.max():.3g}] it returned "
+                         f"{'non-finite values' if g.shape == D.shape else f'shape {g.shape}'}")
+    return g
+
+
+def _check_increasing(g: np.ndarray) -> None:
+    """Strictly increasing on the grid (Def. 5), except where G has saturated to float
+    resolution at its limit: equal values (or an ulp's dip) after a value already within
+    ``_SATURATION`` of them, and nothing above them later."""
+    eps = np.finfo(float).eps
+    top = float(np.max(g))
+    steps = np.diff(g)
+    later = np.maximum.accumulate(g[::-1])[::-1]  # later[k] = max(g[k:])
+    ulps = 4.0 * eps * top
+    for k in np.flatnonzero(steps <= 0.0):
+        level = g[k]
+        start = k
+        while start > 0 and g[start - 1] >= level - ulps:  # the start of the flat run
+            start -= 1
+        saturated = (later[k + 1] <= level + ulps and steps[k] >= -ulps and start > 0
+                     and level - g[start - 1] <= _SATURATION * level)
+        if not saturated:
+            raise ValueError(
+                "function is not a G-type gain: it must be strictly increasing (Def. 5), but "
+                f"G({_CHECK_GRID[k]:.3g}) = {g[k]:.6g} >= G({_CHECK_GRID[k + 1]:.3g}) = {g[k + 1]:.6g}"
+            )
+
+
+def _check_lipschitz(function: Callable) -> None:
+    """Lipschitz continuity (Def. 5; the comparison lemma of Prop. 2 needs it), near 0 and
+    on every interval of the grid (see the constants above)."""
+    D = _ZERO_PROBE
+    g0 = _values(function, D)
+    q = g0 / D
+    resolved = np.flatnonzero(g0 >= _RESOLVED)
+    if resolved.size > _DECADES:  # enough decades above the resolution to see a trend
+        last = resolved[-1]
+        first = last - _DECADES
+        growth = np.log10(q[last] / q[first]) / _DECADES
+        if growth > _GROWTH:
+            raise ValueError(
+                "function is not a G-type gain: it must be Lipschitz (Def. 5), but G(D) / D grows like "
+                f"D^-{growth:.2g} as D -> 0 (G(D) / D = {q[first]:.3g} at D = {D[first]:.0e}, {q[last]:.3g} at "
+                f"D = {D[last]:.0e}): a power D^p with p < 1 at 0, like sqrt(D), has no bounded slope"
+            )
+    # Every interval of the grid at once, each halved towards its steeper half.
+    a, b = _CHECK_GRID[:-1].copy(), _CHECK_GRID[1:].copy()
+    g = _values(function, _CHECK_GRID)
+    ga, gb = g[:-1].copy(), g[1:].copy()
+    history = np.full((_ZOOM, a.shape[0]), np.nan)  # slope at each halving, NaN once unresolved
+    live = np.ones(a.shape[0], dtype=bool)
+    for level in range(_ZOOM):
+        mid = 0.5 * (a + b)
+        live &= (a < mid) & (mid < b)
+        if not live.any():
+            break
+        gm = ga.copy()
+        gm[live] = _values(function, mid[live])
+        left = gm - ga >= gb - gm  # the steeper half
+        b = np.where(live & left, mid, b)
+        gb = np.where(live & left, gm, gb)
+        a = np.where(live & ~left, mid, a)
+        ga = np.where(live & ~left, gm, ga)
+        live &= gb - ga >= _ZOOM_RESOLVED  # resolved far above rounding
+        history[level, live] = ((gb - ga) / (b - a))[live]
+    for k in range(a.shape[0]):
+        h = history[:, k][np.isfinite(history[:, k])]
+        if h.shape[0] > 10 and h[-1] > _ZOOM_GROWTH * h[-11]:
+            raise ValueError(
+                "function is not a G-type gain: it must be Lipschitz (Def. 5), but its slope keeps growing "
+                f"near D = {a[k]:.6g} (from {h[-11]:.3g} to {h[-1]:.3g} over the last 10 halvings of an "
+                "interval around it): a vertical tangent"
+            )
 
 
 #: What a gain argument accepts: a :class:`Gain` or a plain vectorized ``G(D)``.

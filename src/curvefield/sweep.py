@@ -76,7 +76,9 @@ DEFAULT_WORKERS = 2
 #: 'ok': in the tube at every sample after T (eq. 38) and after its first entry (the
 #: invariance); 'violated': one of these failed; 'short': the run ended before T, so
 #: eq. (38) is not tested (the invariance is, and held); 'infeasible': Assumption 3 or 5
-#: fails (no tube); 'failed': the run diverged, hit its step cap, or raised.
+#: fails (no tube); 'failed': the run diverged, hit its step cap, took steps too coarse for
+#: the curve (its status 'step too coarse': it does not test the continuous-time bound), or
+#: raised.
 ROW_STATUSES = ("ok", "violated", "short", "infeasible", "failed")
 
 # Times over the run at which the curve's local speed v_m is sampled (Assumption 3).
@@ -126,7 +128,7 @@ def _assess(row: dict, res, tube: float | None, v_m: float, delta_u: float, t0: 
     worst = float(np.max(np.linalg.norm(res.disturbance, axis=-1)))
     row.update(v_m=v_m, tube_radius=tube, initial_distance=float(D[0]), final_distance=float(D[-1]),
                max_disturbance=worst, sim_status=res.status, message=res.message)
-    if res.status in ("diverged", "step limit"):
+    if res.status in ("diverged", "step limit", "step too coarse"):
         row["status"] = "failed"
         return row
     if tube is None or res.status == "infeasible":

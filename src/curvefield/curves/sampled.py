@@ -20,6 +20,18 @@ from .base import Curve, TimeCache, wrap_difference
 
 __all__ = ["SampledCurve"]
 
+#: Points closer than this, relative to the curve's size (its largest extent along an
+#: axis), are the same point: a closing point this near the first is dropped, two
+#: consecutive ones are an error.
+DUPLICATE_TOL = 1e-8
+#: The shortest chord allowed, relative to the longer of its two neighbours. The spline is
+#: parametrized by chord length, so across a short chord it turns to the chord's direction
+#: whatever its length: a chord d long next to one h long makes the curve move by about
+#: 0.2 h / d times a perturbation of the points (measured; the spline's own sensitivity is
+#: about 10-20). At 1e-3 a perturbation of 1e-9 of the curve's size moves it by at most
+#: ~2e-7 of its size (tests/test_curves.py).
+MIN_CHORD_RATIO = 1e-3
+
 _Periods = tuple[float | None, ...] | None
 #: A moving point sequence: ``t`` gives the points ``(m(t), n)``.
 PointsFunction = Callable[[float], ArrayLike]
@@ -39,17 +51,10 @@ class _Spline:
         if closed:
             steps = np.vstack([steps, wrap_difference(points[:1] - points[-1:], periods)])
         chords = np.linalg.norm(steps, axis=-1)
-        scale = float(np.max(np.ptp(points, axis=0))) if points.shape[0] > 1 else 0.0
+        scale = _size(points)
         if not scale > 0.0:
             raise DegenerateCurveError(f"{name} describe a curve of zero length: all points coincide")
-        tiny = 1e-12 * scale
-        if np.any(chords <= tiny):
-            k = int(np.flatnonzero(chords <= tiny)[0])
-            k1 = (k + 1) % points.shape[0]
-            raise DegenerateCurveError(
-                f"{name} has repeated consecutive points: {name}[{k}] and {name}[{k1}] coincide "
-                f"({points[k].tolist()}); remove duplicates"
-            )
+        _check_chords(chords, scale, name, closed)
         nodes = np.vstack([points[:1], points[:1] + np.cumsum(steps, axis=0)])
         u = np.concatenate([[0.0], np.cumsum(chords)]) / np.sum(chords)
         self.offset = np.zeros(points.shape[1])
@@ -87,6 +92,46 @@ class _Spline:
         return out
 
 
+def _size(points: np.ndarray) -> float:
+    """The curve's size: the largest extent of its points along an axis."""
+    return float(np.max(np.ptp(points, axis=0))) if points.shape[0] > 1 else 0.0
+
+
+def _check_chords(chords: np.ndarray, scale: float, name: str, closed: bool) -> None:
+    """Reject repeated points and chords too short for a stable spline, naming the points.
+
+    ``chords[k]`` joins ``name[k]`` and ``name[k + 1]`` (the last one of a closed curve
+    joins the last point and the first).
+    """
+    m = chords.shape[0] + (0 if closed else 1)  # the number of points
+
+    def pair(k: int) -> str:
+        return f"{name}[{k}] and {name}[{(k + 1) % m}]"
+
+    tiny = DUPLICATE_TOL * scale
+    if np.any(chords <= tiny):
+        k = int(np.flatnonzero(chords <= tiny)[0])
+        raise DegenerateCurveError(
+            f"{name} has repeated consecutive points: {pair(k)} are {chords[k]:.3g} apart, within "
+            f"{DUPLICATE_TOL:g} of the curve's size {scale:.6g} (the same point twice); remove duplicates"
+        )
+    if chords.shape[0] < 2:
+        return
+    # the longer neighbour of each chord (cyclic on a closed curve)
+    before = np.roll(chords, 1) if closed else np.concatenate([[0.0], chords[:-1]])
+    after = np.roll(chords, -1) if closed else np.concatenate([chords[1:], [0.0]])
+    neighbour = np.maximum(before, after)
+    short = chords < MIN_CHORD_RATIO * neighbour
+    if np.any(short):
+        k = int(np.flatnonzero(short)[0])
+        raise DegenerateCurveError(
+            f"{name} has points too close for the spline: {pair(k)} are {chords[k]:.3g} apart, "
+            f"{chords[k] / neighbour[k]:.2g} times the next chord ({neighbour[k]:.3g}; at least "
+            f"{MIN_CHORD_RATIO:g} is needed): the spline would turn to their direction there, so rounding of "
+            "the points would bend the curve; remove one of them, or resample the curve more evenly"
+        )
+
+
 def _validated_points(points: ArrayLike, name: str, dim: int | None) -> np.ndarray:
     try:
         p = as_finite_array(points, name)
@@ -103,9 +148,10 @@ def _make_geometry(points: np.ndarray, name: str, closed: bool, periods: _Period
                    samples: int) -> tuple[_Spline, np.ndarray, np.ndarray]:
     """The spline through ``points``, the coarse grid of ``s`` and its points."""
     if closed and points.shape[0] > 2:
-        # A last point repeating the first (modulo the torus periods) closes the curve.
+        # A last point repeating the first (modulo the torus periods) closes the curve:
+        # the same point, within DUPLICATE_TOL of the curve's size, is dropped.
         gap = wrap_difference(points[-1] - points[0], periods)
-        if np.all(np.abs(gap) <= 1e-12 * max(1.0, float(np.max(np.abs(points))))):
+        if float(np.linalg.norm(gap)) <= DUPLICATE_TOL * _size(points):
             points = points[:-1]
     need = 3 if closed else 2
     if points.shape[0] < need:
@@ -154,7 +200,12 @@ class SampledCurve(Curve):
     points : array_like (m, n) or callable
         The points in order, or a function ``t -> (m(t), n)`` for a time-varying
         sequence (the number of points may change with ``t``). A closed curve whose
-        last point repeats the first is accepted: the repeat is dropped.
+        last point repeats the first (within ``DUPLICATE_TOL = 1e-8`` of the curve's
+        size) is accepted: the repeat is dropped. Consecutive points that close are an
+        error, and so is a chord shorter than ``MIN_CHORD_RATIO = 1e-3`` times a
+        neighbouring one (the spline would turn to its direction there, and rounding of
+        the points would bend the curve); the message names the two points. Accepted
+        points moved by up to 1e-9 of the curve's size move it by less than 1e-6 of it.
     closed : bool
         Join the last point to the first with a periodic spline.
     periods : sequence, optional

@@ -168,6 +168,11 @@ def simulate_integrator(field: VectorField, x0: ArrayLike, duration: float, *, d
           raised :class:`~curvefield.errors.AssumptionError`, which stops the run at the
           last state it could evaluate, or it saturated the command, or ``v_m >= v_r``)
           or Assumption 5 fails (``Delta_u >= v_r - v_m``: no tube is guaranteed);
+        - ``'step too coarse'``: with ``'rk4'``, one step ``v_r dt`` is longer than the
+          curve's radius of curvature along more than a tenth of it: the fixed step cannot
+          resolve the curve (the robot jitters at about a step from it), so the run does
+          not test the continuous-time guarantees; reduce ``dt``. (When an assumption
+          fails too, the status is ``'infeasible'`` and the message names both.)
         - ``'diverged'``: the state became non-finite or huge (or the adaptive solver
           failed);
         - ``'step limit'``: ``max_steps`` steps were taken before ``t0 + duration``.
@@ -601,7 +606,7 @@ def _finish(field, rec, delta_u, v_m_given, coarse_step=None):
     ff = rec.ff[:L].copy()
     dist = rec.disturbance[:L].copy()
     status, message = rec.end
-    notes = [coarse_step] if coarse_step else []
+    notes = []  # the paper's assumptions that fail
     v_m = max(v_m_given, float(np.max(ff)))
     if rec.saturated:
         notes.append(f"the curve outran the robot at {rec.saturated} sample(s): the command was saturated "
@@ -624,11 +629,14 @@ def _finish(field, rec, delta_u, v_m_given, coarse_step=None):
         worst = float(np.max(np.linalg.norm(dist, axis=-1)))
         if delta_u > 0.0 and worst < delta_u:
             predicted = analysis.entry_time(float(D[0]), float(t[0]), delta_u, worst)
-    if notes and status not in ("diverged", "infeasible"):
-        message = "; ".join(notes) + f"; the run: {message}"
-        status = "infeasible"
-    elif notes:
-        message = message + "; also: " + "; ".join(notes)
+    # A step too coarse is a limit of this integration, not an assumption of the paper:
+    # its own status, unless an assumption fails too (then 'infeasible' names both).
+    said = notes + ([coarse_step] if coarse_step else [])
+    if said and status not in ("diverged", "infeasible"):
+        message = "; ".join(said) + f"; the run: {message}"
+        status = "infeasible" if notes else "step too coarse"
+    elif said:
+        message = message + "; also: " + "; ".join(said)
     return IntegratorResult(
         t=t, x=x, distance=D, command=rec.command[:L].copy(), status=status, message=message,
         disturbance=dist, feedforward_norm=ff, eta=rec.eta[:L].copy(), tube_radius=tube,

@@ -16,9 +16,11 @@ __all__ = ["SimulationResult", "STATUSES", "largest_after"]
 
 # What a run can end as. "success": ran to the final time; "end reached": the closest
 # point reached the final endpoint of an open curve; "infeasible": the task breaks an
-# assumption of the paper or a limit of the robot (see message); "diverged": the state
+# assumption of the paper or a limit of the robot (see message); "step too coarse": the
+# fixed time step cannot resolve the curve (a step longer than its bends' radius), so the
+# run says nothing about the paper's continuous-time guarantees; "diverged": the state
 # left the finite range; "step limit": the step cap was hit before the final time.
-STATUSES = ("success", "end reached", "infeasible", "diverged", "step limit")
+STATUSES = ("success", "end reached", "infeasible", "step too coarse", "diverged", "step limit")
 
 
 @dataclass(frozen=True)
