@@ -263,6 +263,17 @@ def test_custom_gain_tanh_numeric_inverse_and_derivative(k):
     np.testing.assert_allclose(g.inverse(np.array([0.0, 0.5, 0.9])), np.arctanh([0.0, 0.5, 0.9]) / k, rtol=1e-14)
 
 
+@pytest.mark.parametrize("kf", [1e6, 1.0, 1e-6])
+def test_custom_gain_numeric_derivative_scales_with_the_gain(kf):
+    """G' by differences with a step relative to the gain's own length scale: a steep gain
+    (kf = 1e6, a micrometre scale) used to get a step as wide as its whole rise (G'(0) off by
+    21%). Closed form G' = (2/pi) kf / (1 + (kf D)^2); truncation ~1e-12, rounding ~1e-10 at
+    the scale, up to ~1e-5 at 1e3 scales (G' small there)."""
+    g = CustomGain(lambda D: 2.0 / np.pi * np.arctan(kf * D))
+    D = np.array([0.0, 1e-7, 1e-5, 1e-3, 0.3, 1.0, 10.0, 1e3]) / kf
+    np.testing.assert_allclose(g.dG(D), 2.0 / np.pi * kf / (1.0 + (kf * D) ** 2), rtol=1e-5)
+
+
 def test_custom_gain_uses_given_inverse_and_derivative():
     g = CustomGain(np.tanh, inverse_function=np.arctanh, derivative=lambda D: 1 / np.cosh(D) ** 2)
     y = np.array([0.0, 0.1, 0.5, 0.99])

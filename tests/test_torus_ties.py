@@ -253,3 +253,33 @@ def test_joint_curve_singular_set_matches_brute_force(joint_curve, offset):
     np.testing.assert_array_equal(flags[sure], (gap <= tol)[sure])
     # the distance is the nearer replica's
     np.testing.assert_allclose(closest_point(c, X).distance, np.minimum(dA, dB), rtol=0, atol=1e-8)
+
+
+# ----------------------------------------------------------------------------------------
+# Tolerances scale with the curve's size on the torus too
+# ----------------------------------------------------------------------------------------
+
+def _small_loop(centre, wrapped):
+    """A circle of radius 0.01 on the 2-torus, its coordinates wrapped into [0, 2 pi) or not."""
+    def r(s, t):
+        p = np.asarray(centre) + 0.01 * np.stack([np.cos(s), np.sin(s)], -1)
+        return np.mod(p, TWO_PI) if wrapped else p
+    return ParametricCurve(r, (0.0, TWO_PI), periods=(TWO_PI, TWO_PI))
+
+
+def test_a_loop_across_the_seam_has_its_own_size():
+    """Given in wrapped coordinates across the seam x = 0, the loop's samples span [0, 2 pi):
+    its size is still 0.02 (the samples joined through the nearest replicas), so the tie
+    tolerance (1e-8 of the size) is that of the same loop away from the seam."""
+    from curvefield.projection import _coarse_geometry
+
+    seam, inside = _small_loop((0.0, 0.0), True), _small_loop((np.pi, np.pi), False)
+    for c in (seam, inside):
+        assert abs(_coarse_geometry(c, 0.0)[3] - 0.02) <= 1e-6
+    # 2e-8 from the centre the distances to the loop differ by 4e-8 >> 1e-8 * 0.02: one
+    # closest point; exactly at the centre, a continuum.
+    for c, centre in ((seam, (0.0, 0.0)), (inside, (np.pi, np.pi))):
+        off = closest_point(c, np.asarray(centre) + [2e-8, 0.0])
+        at = closest_point(c, np.asarray(centre))
+        assert not off.ambiguous and at.ambiguous and at.continuum
+        np.testing.assert_allclose(off.distance, 0.01 - 2e-8, rtol=0, atol=1e-15)

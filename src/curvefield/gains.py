@@ -173,7 +173,9 @@ class CustomGain(Gain):
     inverse_function : callable, optional
         ``G^-1(y)``; if omitted, :meth:`inverse` solves ``G(D) = y`` by bisection.
     derivative : callable, optional
-        ``G'(D)``; if omitted, central differences with step ``1e-6 max(1, D)``.
+        ``G'(D)``; if omitted, central differences with step ``1e-6 max(D, D_half)``,
+        ``D_half`` the distance where ``G`` reaches half its largest value on the check
+        grid (the gain's own length scale: a steep gain needs a small step).
     name : str, optional
         Shown in ``repr``.
 
@@ -199,6 +201,8 @@ class CustomGain(Gain):
     inverse_function: Callable | None = field(default=None, repr=False)
     derivative: Callable | None = field(default=None, repr=False)
     name: str = "custom"
+    # the gain's length scale (set from the check grid): the step of the numeric G'
+    _d_half: float = field(default=1.0, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not callable(self.function):
@@ -226,6 +230,8 @@ class CustomGain(Gain):
             )
         _check_increasing(g)
         _check_lipschitz(self.function)
+        # the gain's length scale, for the steps of the numeric derivative
+        object.__setattr__(self, "_d_half", float(_CHECK_GRID[int(np.argmax(g >= 0.5 * g.max()))]))
 
     def G(self, D: ArrayLike) -> np.ndarray:
         d = np.asarray(D, dtype=np.float64)
@@ -242,7 +248,7 @@ class CustomGain(Gain):
         d = np.asarray(D, dtype=np.float64)
         if self.derivative is not None:
             return np.asarray(self.derivative(d), dtype=np.float64).reshape(d.shape)
-        h = 1e-6 * np.maximum(1.0, d)
+        h = 1e-6 * np.maximum(d, self._d_half)
         lo = np.maximum(d - h, 0.0)
         return (self.G(d + h) - self.G(lo)) / (d + h - lo)
 

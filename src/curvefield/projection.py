@@ -160,13 +160,20 @@ def _coarse_geometry(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, fl
 
 
 def _measure_coarse(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The coarse samples, the largest step between them and the curve's size: the largest
+    extent along an axis, on a torus of the samples joined through the nearest replicas
+    (a curve given in wrapped coordinates across a seam is as small as it is)."""
     grid, pts = curve._coarse(t)
     if curve.closed:
         steps = curve.difference(np.roll(pts, -1, axis=0), pts)
     else:
         steps = curve.difference(pts[1:], pts[:-1])
     spacing = float(np.max(np.linalg.norm(steps, axis=-1)))
-    scale = float(np.max(np.ptp(pts, axis=0)))
+    if curve.periods is None:
+        path = pts
+    else:
+        path = pts[0] + np.concatenate([np.zeros((1, curve.dim)), np.cumsum(steps[: pts.shape[0] - 1], axis=0)])
+    scale = float(np.max(np.ptp(path, axis=0)))
     return grid, pts, spacing, max(scale, spacing)
 
 

@@ -293,10 +293,12 @@ def difference_norm2(x, p, periods, periodic):
 def measure_coarse(pts, closed, periods, periodic):
     """``(spacing, scale)`` of coarse samples ``pts (m, n)``, as ``projection._measure_coarse``:
     the largest step between consecutive samples (to the nearest replica on a torus) and
-    ``max(max ptp, spacing)``. One pass over the samples."""
+    ``max(max ptp, spacing)``, the extent on a torus taken along the samples joined through
+    the nearest replicas (``pts[0]`` plus the running sum of the steps). One pass."""
     m, n = pts.shape
     lo = np.empty(n)
     hi = np.empty(n)
+    run = np.zeros(n)  # the running sum of the wrapped steps (torus)
     for j in range(n):
         lo[j] = pts[0, j]
         hi[j] = pts[0, j]
@@ -306,11 +308,14 @@ def measure_coarse(pts, closed, periods, periodic):
         acc = 0.0
         for j in range(n):
             v = pts[k, j]
+            if periodic:
+                v = pts[0, j] + run[j]
             lo[j] = v if v < lo[j] else lo[j]
             hi[j] = v if v > hi[j] else hi[j]
-            d = pts[k1, j] - v
+            d = pts[k1, j] - pts[k, j]
             if periodic:
                 d = wrap(d, periods[j])
+                run[j] += d
             acc += d * d
         if (closed or k1 != 0) and acc > top:
             top = acc
