@@ -18,6 +18,7 @@ CORE_MODULES = {
     "test_properties.py",
     "test_one_point.py",
     "test_open_ends.py",
+    "test_torus_ties.py",
 }
 
 

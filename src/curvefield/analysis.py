@@ -140,7 +140,10 @@ def ultimate_bound(gain: GainLike, v_r: float, v_m: float, delta_u: float) -> fl
     Raises
     ------
     AssumptionError
-        If ``v_m >= v_r`` (Assumption 3) or ``delta_u >= v_r - v_m`` (Assumption 5).
+        If ``v_m >= v_r`` (Assumption 3) or ``delta_u >= v_r - v_m`` (Assumption 5), or
+        if ``G`` never reaches ``delta_u / (v_r - v_m)`` (a G-type gain may stay below 1,
+        e.g. ``0.5 tanh(D)``: then no distance balances the disturbance, and there is no
+        tube).
 
     Examples
     --------
@@ -157,7 +160,14 @@ def ultimate_bound(gain: GainLike, v_r: float, v_m: float, delta_u: float) -> fl
             f"delta_u = {du} must be smaller than v_r - v_m = {v_r - v_m} (Assumption 5): "
             "the disturbance can cancel the field and no tube is guaranteed"
         )
-    return float(g.inverse(du / (v_r - v_m)))
+    y = du / (v_r - v_m)
+    try:
+        return float(g.inverse(y))
+    except ValueError as exc:  # y at or above sup G: eq. (32) has no solution
+        raise AssumptionError(
+            f"delta_u / (v_r - v_m) = {y:.6g} is not reached by the gain's G (its values stay below it): "
+            f"no distance where the convergence term outweighs the disturbance, so no tube (eq. 32); {exc}"
+        ) from exc
 
 
 def entry_time(D0: float, t0: float, delta_u: float, max_disturbance: float) -> float:
@@ -256,10 +266,11 @@ def _closest_set(curve: Curve, x_P: np.ndarray, t: float, tolerance: float) -> t
     D = float(res["distance"][0])
     if res["continuum"][0]:  # an arc of closest points: represented by its coarse samples
         s = _continuum_samples(curve, x_P[None], t, res["distance"], tolerance)[1]
-    else:
+        y = x_P - curve.difference(x_P[None], curve._r(s, t))
+    else:  # each on its replica (on a torus two may share s, eq. 62)
         s = res["candidates_s"][0][res["tied"][0]]
+        y = x_P - res["candidates_distance_vector"][0][res["tied"][0]]
     _, d1 = curve._r_ds(s, t)
-    y = x_P - curve.difference(x_P[None], curve._r(s, t))
     return y, d1 / np.linalg.norm(d1, axis=-1, keepdims=True), D
 
 
@@ -281,7 +292,9 @@ def singular_constant(curve: Curve, x_P: ArrayLike, t: float = 0.0, tolerance: f
     if x.ndim != 1:
         raise ValueError(f"x_P must be one point of shape ({curve.dim},), got shape {x.shape}")
     y, T, D = _closest_set(curve, x, as_time(t), as_nonnegative(tolerance, "tolerance"))
-    diff = curve.difference(y[None, :, :], y[:, None, :])  # diff[i, j] = y_j - y_i
+    # diff[i, j] = y_j - y_i in R^n: the points are on their replicas (Appendix), which
+    # are as far apart as the replicated curve C_rep has them
+    diff = y[None, :, :] - y[:, None, :]
     num = 2.0 * D * np.abs(np.einsum("ijk,ik->ij", diff, T))
     den = np.einsum("ijk,ijk->ij", diff, diff)
     with np.errstate(divide="ignore", invalid="ignore"):
