@@ -165,11 +165,10 @@ def test_local_speed_translating_circle_is_speed(w, analytic):
     curve = translating_circle(w, radius=3.0, centre=(1.0, -2.0), analytic=analytic)
     vm = local_speed(curve, [0.0, 1.5, 7.0])
     speed = float(np.linalg.norm(w))
-    # The max is taken on 1024 samples of s: the nearest sample is within pi/1024 of the
-    # maximizing angle, so v_m >= |w| cos(pi/1024); 1e-9 covers central differences in t
-    # (relative accuracy ~1e-10 when dr/dt is not given).
-    sampling = speed * (1.0 - np.cos(np.pi / PARAMETRIC_SAMPLES))
-    assert speed - sampling - 1e-9 <= vm <= speed + 1e-9
+    # The max over the 1024 samples of s is refined at the vertex of the parabola through
+    # the largest samples (the sampled max alone would be low by |w| (1 - cos(pi/1024)),
+    # 5e-6 relative); 1e-9 covers central differences in t (~1e-10 relative).
+    assert speed - 1e-9 <= vm <= speed + 1e-9
 
 
 def test_local_speed_translating_circle_3d():
@@ -240,15 +239,15 @@ def saddle_normal_speed(s, t, ks=1e-5, kt=1e-4):
     return np.linalg.norm(nv, axis=-1)
 
 
-def test_local_speed_deforming_saddle_same_samples():
-    # Same s samples (the curve's 1024 coarse samples) and same times: the brute force
-    # and the library compute the same finite max.
-    s = TWO_PI * np.arange(PARAMETRIC_SAMPLES) / PARAMETRIC_SAMPLES
+def test_local_speed_deforming_saddle_matches_a_fine_brute_force():
+    # The normal speed (the test's own differences) on 2^18 samples of s at the same times: its max
+    # is within max|f''| ds^2 / 8 ~ 1e-10 f of the true max. The library samples 1024
+    # points and refines each local max at its parabola's vertex (error ~ds^4).
+    s = TWO_PI * np.arange(2**18) / 2**18
     times = np.linspace(0.0, 192.0, 13)
-    brute = float(np.max(saddle_normal_speed(s[None, :], times[:, None])))
-    # Central differences with steps 1e-5 (s) and 1e-4 (t): truncation ~1e-10 and
-    # rounding ~1e-10 relative on a ~0.15 m/s value; 1e-7 is a generous margin.
-    assert local_speed(deforming_saddle(), times) == pytest.approx(brute, rel=1e-7)
+    brute = max(float(np.max(saddle_normal_speed(s, t))) for t in times)
+    # Central differences with steps 1e-5 (s) and 2^-17 s (t): ~1e-10 relative.
+    assert local_speed(deforming_saddle(), times) == pytest.approx(brute, rel=1e-8)
 
 
 def test_local_speed_deforming_saddle_dense_brute_force():
@@ -263,11 +262,10 @@ def test_local_speed_deforming_saddle_dense_brute_force():
     brute = float(V.max())
     assert 0.14 < brute < 0.265  # well below the paper's measured 0.265 m/s
     vm = local_speed(deforming_saddle(), times[max(i - 1, 0): i + 2])
-    # Both take the max at the same times; over s the library uses 1024 samples: a max of
-    # a smooth f sampled at spacing ds misses at most max|f''| ds^2 / 8, with |f''| of a
-    # few times f here: ~1e-4 f for ds = 2 pi / 1024 (the finer grid is a superset).
-    assert vm == pytest.approx(brute, rel=1e-4)
-    assert vm <= brute + 1e-9  # the 1024-grid is a subset of the 4096-grid (FD noise 1e-9)
+    # Both take the max at the same times; the 4096-grid's max misses the true max by at
+    # most max|f''| ds^2 / 8 (|f''| a few times f: ~1e-6 f), the library's refined max by
+    # far less, and never exceeds it.
+    assert brute - 1e-9 <= vm <= brute * (1.0 + 1e-5)
 
 
 def test_local_speed_time_varying_sampled_curve():

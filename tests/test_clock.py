@@ -247,15 +247,15 @@ def test_a_library_curve_with_a_time_origin_is_the_curve_at_tau(t0):
 def test_local_speed_of_the_issues_curve_at_a_unix_clock_is_its_closed_form():
     """A unit circle whose centre runs round a circle of radius 0.5 at 1 rad/s: v_m = 0.5.
 
-    The normal speed at ``s`` is ``0.5 |cos(s - t - pi/2)|``; its max over the 1024 coarse
-    samples is within ``0.5 (1 - cos(pi / 1024))`` of 0.5.
+    The normal speed at ``s`` is ``0.5 |cos(s - t - pi/2)|``, whose max over ``s`` is 0.5
+    at every ``t`` (between the coarse samples at most times: the sampled max is refined).
     """
     def r(s, t):
         return np.stack([np.cos(s) + 0.5 * np.cos(t), np.sin(s) + 0.5 * np.sin(t)], axis=-1)
 
     c = ParametricCurve(r, (0.0, TWO_PI), closed=True)
     for t in (0.0, 1e5, 1.7e9, -1e4):
-        assert 0.5 * np.cos(np.pi / 1024) - 1e-9 <= analysis.local_speed(c, [t]) <= 0.5 + 1e-9
+        assert analysis.local_speed(c, [t]) == pytest.approx(0.5, abs=1e-9)
 
 
 def test_time_scale_sets_the_step_of_the_time_differences():

@@ -96,18 +96,53 @@ def local_speed(curve: Curve, times: ArrayLike, samples: int | None = None, *,
         else:
             s0, s1 = curve.s_range
             s = np.linspace(s0, s1, samples, endpoint=not curve.closed)
+        speeds = _normal_speeds(curve, probe, s, t)
+        best = max(best, float(np.max(speeds)))
         if curve.has_time_parametrization:
-            # Directly v - beta (T . v) T at the samples: Psi_T at these points ((I - T T^T)
-            # dr/dt, eq. 21, away from the ends of an open curve).
-            _, d = curve._r_ds(s, t)
-            T = d / np.linalg.norm(d, axis=-1, keepdims=True)
-            v = curve._r_dt(s, t)
-            beta = probe._end_weights(s, t)[1]
-            ff = v - T * (beta * np.einsum("ij,ij->i", T, v))[:, None]
-        else:
-            ff = probe.evaluate(curve._r(s, t), t).feedforward
-        best = max(best, float(np.max(np.linalg.norm(ff, axis=-1))))
+            # The largest value between samples: the vertex of the parabola through each
+            # discrete local maximum and its neighbours, evaluated (never above the true
+            # max; the sampled max alone is low by ~(spacing)^2, 5e-6 for 1024 samples).
+            vertices = _parabola_vertices(curve, s, speeds)
+            if vertices.size:
+                best = max(best, float(np.max(_normal_speeds(curve, probe, vertices, t))))
     return best
+
+
+def _normal_speeds(curve: Curve, probe: VectorField, s: np.ndarray, t: float) -> np.ndarray:
+    """``|Psi_T|`` at the curve's points ``r(s, t)`` (each its own closest point)."""
+    if curve.has_time_parametrization:
+        # Directly v - beta (T . v) T at the samples: Psi_T at these points ((I - T T^T)
+        # dr/dt, eq. 21, away from the ends of an open curve).
+        _, d = curve._r_ds(s, t)
+        T = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        v = curve._r_dt(s, t)
+        beta = probe._end_weights(s, t)[1]
+        ff = v - T * (beta * np.einsum("ij,ij->i", T, v))[:, None]
+    else:
+        ff = probe.evaluate(curve._r(s, t), t).feedforward
+    return np.linalg.norm(ff, axis=-1)
+
+
+def _parabola_vertices(curve: Curve, s: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Where the parabola through each discrete local maximum of ``f(s)`` and its two
+    neighbours peaks (inside the samples' bracket); closed curves wrap."""
+    if curve.closed:
+        left, right = np.roll(f, 1), np.roll(f, -1)
+        sl = np.roll(s, 1)
+        sl[0] -= curve.length_s
+        sr = np.roll(s, -1)
+        sr[-1] += curve.length_s
+        k = np.flatnonzero((f >= left) & (f >= right) & ((f > left) | (f > right)))
+        a, b, c, fa, fb, fc = sl[k], s[k], sr[k], left[k], f[k], right[k]
+    else:
+        k = 1 + np.flatnonzero((f[1:-1] >= f[:-2]) & (f[1:-1] >= f[2:]) & ((f[1:-1] > f[:-2]) | (f[1:-1] > f[2:])))
+        a, b, c, fa, fb, fc = s[k - 1], s[k], s[k + 1], f[k - 1], f[k], f[k + 1]
+    num = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
+    den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
+    ok = den != 0.0
+    vertex = b[ok] - 0.5 * num[ok] / den[ok]
+    vertex = np.clip(vertex, a[ok], c[ok])
+    return curve.wrap_s(vertex)
 
 
 def _speeds(v_r: float, v_m: float) -> tuple[float, float]:
