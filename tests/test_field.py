@@ -930,6 +930,25 @@ def fd_jacobian(field, X, t, h=H_FD):
     return np.stack(cols, axis=-1)  # [..., i, j] = dPsi_i / dx_j
 
 
+@pytest.mark.parametrize("size", [1e-5, 1e4])
+def test_numeric_jacobian_of_a_small_or_large_moving_sequence_scales_exactly(size):
+    """Scaling space by ``size`` with ``v_r`` and the gain's length scaled alike maps the
+    field onto itself: ``Psi'(size x, t) = size Psi(x, t)``, so ``J'(size x) = J(x)``. The
+    numeric jacobian of a moving point sequence must honour that at any size (its step
+    follows the curve's size, not 1 m: a curve 1e-5 across was differentiated over 10 %
+    of itself)."""
+    def scene(k):
+        curve = SampledCurve(lambda t: k * np.stack([2 * np.cos(_U300) + 0.1 * t,
+                                                     np.sin(_U300) * (1 + 0.05 * t)], axis=-1))
+        return VectorField(curve, v_r=1.3 * k, gain=ArctanGain(1.2 / k))
+
+    X = np.array([[2.3, 0.1], [0.4, 1.6], [-2.5, -0.3]])
+    J_unit, _ = scene(1.0).jacobian(X, 1.0)
+    J_scaled, _ = scene(size).jacobian(size * X, 1.0)
+    # Both numeric, each with its own ~2e-5 budget (see JAC_CASES' sampled-moving).
+    assert np.allclose(J_scaled, J_unit, rtol=0, atol=5e-5 * max(1.0, np.abs(J_unit).max()))
+
+
 @pytest.mark.parametrize("name, curve, t, tol", JAC_CASES, ids=[c[0] for c in JAC_CASES])
 def test_jacobian_matches_central_differences(name, curve, t, tol):
     f = VectorField(curve, v_r=1.3, gain=ArctanGain(1.2))

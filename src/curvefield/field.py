@@ -567,13 +567,17 @@ class VectorField:
 
     def _jacobian_numeric(self, X, t):
         N, n = X.shape
-        _, pts = self.curve._coarse(t)
-        h = 1e-6 * max(1.0, float(np.max(np.ptp(pts, axis=0))))
+        # A step relative to the curve's size (the field varies over it, not over 1 m),
+        # above the rounding of x itself; divided by the step actually taken.
+        scale = _coarse_geometry(self.curve, t)[3]
+        h = max(1e-6 * scale, 64.0 * float(np.spacing(np.max(np.abs(X)))))
         steps = np.eye(n) * h
-        Xs = np.concatenate([X[:, None, :] + steps[None], X[:, None, :] - steps[None]], axis=1).reshape(-1, n)
+        plus, minus = X[:, None, :] + steps[None], X[:, None, :] - steps[None]
+        taken = np.einsum("ijj->ij", plus - minus)  # (N, n): (x_j + h) - (x_j - h)
+        Xs = np.concatenate([plus, minus], axis=1).reshape(-1, n)
         psi = self._sample(Xs, t, None)["psi"].reshape(N, 2, n, n)
         # psi[:, 0, j, :] = Psi(x + h e_j); entry [i, j] is dPsi_i/dx_j.
-        return np.swapaxes((psi[:, 0] - psi[:, 1]) / (2.0 * h), 1, 2)
+        return np.swapaxes((psi[:, 0] - psi[:, 1]) / taken[:, :, None], 1, 2)
 
 
 def _continuum_samples(curve, X, t, D, tie_tolerance):
