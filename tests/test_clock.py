@@ -312,3 +312,15 @@ def test_formula_keeps_its_time_arithmetic_as_written():
     X = np.array([[2.0, 0.1], [0.2, -1.7]])
     f, g = (VectorField(k, v_r=1.0, gain=ArctanGain(1.0)) for k in (c, ref))
     _close(f.jacobian(X, 1.7e9 + 0.75)[1], g.jacobian(X, 0.75)[1], "formula dPsi/dt")
+
+
+def test_a_runs_message_names_the_clock_time_to_the_millisecond():
+    """A segment sliding along itself at 0.7 m/s outruns a robot of v_r = 0.6 (Assumption
+    3 at its end): the run stops at once, and its message names the Unix time it started
+    at (six significant digits printed 1.7e+09, an hour's uncertainty)."""
+    t0 = 1.7e9 + 0.25
+    seg = ParametricCurve(lambda s, t: np.stack([s + 0.7 * (t - t0), 0 * s], -1), (0.0, 1.0), closed=False,
+                          dr_dt=lambda s, t: np.stack([0.7 + 0 * s, 0 * s], -1))
+    res = simulate_integrator(VectorField(seg, 0.6, ArctanGain(1.0)), [-1.0, 0.5], 1.0, t0=t0)
+    assert res.status == "infeasible"
+    assert "t = 1700000000.25" in res.message

@@ -156,7 +156,7 @@ def _assess(row: dict, res, tube: float | None, v_m: float, delta_u: float, t0: 
         row["status"] = "ok"
     else:
         row["status"] = "short"
-        row["message"] = (f"the run ends at t = {float(t[-1]):.6g} s, before T = "
+        row["message"] = (f"the run ends at t = {float(t[-1]):.15g} s, before T = "
                           f"{'inf' if T is None else f'{T:.6g}'} s of eq. (37); the run: {res.message}")
     return row
 

@@ -328,7 +328,7 @@ def _build_wind(spec):
 def _wind_at(profile, t, x) -> np.ndarray:
     w = np.asarray(profile.update(t, x), dtype=np.float64)
     if w.shape != (3,) or not np.all(np.isfinite(w)):
-        raise ValueError(f"the wind profile must return a finite vector of shape (3,), got {w!r} at t = {t:.6g} s")
+        raise ValueError(f"the wind profile must return a finite vector of shape (3,), got {w!r} at t = {t:.15g} s")
     return w
 
 
@@ -735,7 +735,7 @@ def fly(field: VectorField, p0, duration: float, *, interface: str = "ctbr", rat
     status, message = "success", f"flew {duration:.6g} s in {n_ctl * sub} RotorPy steps of {1e3 / rate:.4g} ms"
     if n_needed > n_ctl:
         status = "step limit"
-        message = (f"stopped at the step cap max_steps = {cap} at t = {times[-1]:.6g} s before the final time "
+        message = (f"stopped at the step cap max_steps = {cap} at t = {times[-1]:.15g} s before the final time "
                    f"{duration:.6g} s")
     state = to_rotorpy_state((p, v_init, np.eye(3)), np.zeros(3), np.full(n_rot, veh.hover_rotor_speed), veh)
     count = T
@@ -762,7 +762,7 @@ def fly(field: VectorField, p0, duration: float, *, interface: str = "ctbr", rat
             except AssumptionError as exc:
                 if k == 0:
                     raise
-                count, status, message = k, "infeasible", f"the field failed at t = {t:.6g} s: {exc}"
+                count, status, message = k, "infeasible", f"the field failed at t = {t:.15g} s: {exc}"
                 break
             prev = psi
             rec["x"][k], rec["velocity"][k], rec["attitude"][k] = pos, vel, R
@@ -774,7 +774,7 @@ def fly(field: VectorField, p0, duration: float, *, interface: str = "ctbr", rat
                 break
             if at_end:
                 count, status = k + 1, "end reached"
-                message = f"the closest point reached the final endpoint of the curve at t = {t:.6g} s"
+                message = f"the closest point reached the final endpoint of the curve at t = {t:.15g} s"
                 break
             h = float(times[k + 1] - times[k]) / sub
             why = None
@@ -791,7 +791,7 @@ def fly(field: VectorField, p0, duration: float, *, interface: str = "ctbr", rat
                     break
             if why is not None:
                 count, status = k + 1, "diverged"
-                message = (f"the flight left RotorPy's range between t = {t:.6g} s and {times[k + 1]:.6g} s: {why}; "
+                message = (f"the flight left RotorPy's range between t = {t:.15g} s and {times[k + 1]:.6g} s: {why}; "
                            "raise rate_hz or lower the gains")
                 break
     if progress is not None:

@@ -386,9 +386,9 @@ class _Record:
     def finished(self, t):
         """The run reached its final time ``t``: 'end reached' at an open curve's end."""
         if self.at_end:
-            self.stop("end reached", f"reached the final time t = {t:.6g} at the final endpoint of the curve")
+            self.stop("end reached", f"reached the final time t = {t:.15g} at the final endpoint of the curve")
         else:
-            self.stop("success", f"reached the final time t = {t:.6g}")
+            self.stop("success", f"reached the final time t = {t:.15g}")
 
 
 def _evaluate(field, X, t, prev):
@@ -436,7 +436,7 @@ def _record_failed(field, rec, t, x, disturbance, rng, message):
     S = _saturating(field).evaluate(x[None], t)
     d = _draw(disturbance, t, x[None], S, [0], [rng])[0]
     rec.add(t, x, S, 0, d)
-    rec.stop("infeasible", f"stopped at t = {t:.6g}: {message}")
+    rec.stop("infeasible", f"stopped at t = {t:.15g}: {message}")
 
 
 def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
@@ -468,7 +468,7 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
             break
         if k == steps:
             for i in active:
-                recs[i].stop("step limit", f"max_steps = {max_steps} steps taken at t = {tk:.6g}, "
+                recs[i].stop("step limit", f"max_steps = {max_steps} steps taken at t = {tk:.15g}, "
                                            "before the final time")
             break
         rows = active
@@ -479,7 +479,7 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
         for c, stage_t in ((0.5, tk + 0.5 * h), (0.5, tk + 0.5 * h), (1.0, tk + h)):
             Sc, okc, msgc = _evaluate(field, xs + (c * h) * slopes[-1], stage_t, slopes[0] - d)
             for j in np.flatnonzero(~okc):
-                recs[rows[j]].stop("infeasible", f"stopped at t = {tk:.6g} (a step to {tk + h:.6g} "
+                recs[rows[j]].stop("infeasible", f"stopped at t = {tk:.15g} (a step to {tk + h:.15g} "
                                                  f"could not be evaluated): {msgc[j]}")
             rows, xs, d = rows[okc], xs[okc], d[okc]
             slopes = [s[okc] for s in slopes]
@@ -494,7 +494,7 @@ def _run_rk4(field, X0, times, N, disturbance, rngs, max_steps, limit):
         bad = ~np.all(np.isfinite(x_new), axis=1) | (np.max(np.abs(x_new), axis=1) > limit)
         for i in rows[bad]:
             recs[i].stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) "
-                                     f"in the step from t = {tk:.6g}")
+                                     f"in the step from t = {tk:.15g}")
         x[rows[~bad]] = x_new[~bad]
         active = rows[~bad]
     return recs
@@ -517,7 +517,7 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
             if k == 0:
                 _record_failed(field, rec, times[0], x, disturbance, None, str(exc))
             else:
-                rec.stop("infeasible", f"stopped at t = {rec.t[rec.length - 1]:.6g}: {exc}")
+                rec.stop("infeasible", f"stopped at t = {rec.t[rec.length - 1]:.15g}: {exc}")
             return False
         d = np.asarray(disturbance.sample(times[k], x, S, None), dtype=np.float64).reshape(n)
         rec.add(times[k], x, _as_batch(S), 0, d)
@@ -532,9 +532,9 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
     def stopped(exc, t):
         last = rec.t[rec.length - 1]
         if isinstance(exc, AssumptionError):
-            rec.stop("infeasible", f"stopped at t = {last:.6g}: {exc}")
+            rec.stop("infeasible", f"stopped at t = {last:.15g}: {exc}")
         else:
-            rec.stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) after t = {t:.6g}")
+            rec.stop("diverged", f"the state became non-finite or huge (|x| > {limit:.3g}) after t = {t:.15g}")
         return rec
 
     if not record(0, x0):
@@ -550,7 +550,7 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
         except (AssumptionError, _Diverged) as exc:
             return stopped(exc, solver.t)
         if solver.status == "failed":
-            rec.stop("diverged", f"the {solver_class.__name__} solver failed at t = {solver.t:.6g}: {message}")
+            rec.stop("diverged", f"the {solver_class.__name__} solver failed at t = {solver.t:.15g}: {message}")
             return rec
         sol = solver.dense_output()
         while k < T and times[k] <= solver.t:
@@ -560,11 +560,11 @@ def _run_adaptive(field, x0, times, N, solver_class, disturbance, rtol, atol, ma
         if solver.status == "finished":
             if N > T - 1:
                 rec.stop("step limit", f"max_steps = {max_steps} output intervals recorded at "
-                                       f"t = {times[-1]:.6g}, before the final time")
+                                       f"t = {times[-1]:.15g}, before the final time")
             else:
                 rec.finished(times[-1])
             return rec
-    rec.stop("step limit", f"max_steps = {max_steps} solver steps taken at t = {solver.t:.6g}, "
+    rec.stop("step limit", f"max_steps = {max_steps} solver steps taken at t = {solver.t:.15g}, "
                            "before the final time")
     return rec
 

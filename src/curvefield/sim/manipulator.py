@@ -1017,13 +1017,13 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
             count = k
             status = "diverged"
             message = (f"the state became non-finite or a joint speed exceeded {_DIVERGED_SPEED:g} rad/s "
-                       f"at t = {t_k:.6g} s")
+                       f"at t = {t_k:.15g} s")
             break
         try:
             S = fld.evaluate(qpos, 0.0, prev=prev)
         except AssumptionError as exc:
             count = k
-            status, message = "infeasible", f"the field failed at t = {t_k:.6g} s: {exc}"
+            status, message = "infeasible", f"the field failed at t = {t_k:.15g} s: {exc}"
             break
         psi = S.psi
         prev = psi
@@ -1040,7 +1040,7 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
             j = int(np.flatnonzero(over)[0])
             count = k + 1
             status = "infeasible"
-            message = (f"the field demands {abs(psi[j]):.4g} rad/s from joint {j + 1} at t = {t_k:.6g} s, beyond "
+            message = (f"the field demands {abs(psi[j]):.4g} rad/s from joint {j + 1} at t = {t_k:.15g} s, beyond "
                        f"its limit {limits[j]:.4g} rad/s; lower v_r")
             break
         if k == T - 1:
@@ -1055,7 +1055,7 @@ def simulate_manipulator(duration: float, *, q0=None, task: CircleTask = CircleT
         for j in range(ticks[k + 1] - step_index):
             if steps >= cap:
                 status = "step limit"
-                message = (f"stopped at the step cap max_steps = {cap} at t = {steps * h:.6g} s, before the final "
+                message = (f"stopped at the step cap max_steps = {cap} at t = {steps * h:.15g} s, before the final "
                            f"time {n_total * h:.6g} s")
                 break
             data.qacc[:] = kv * (psi + accel * (j * h) - data.qvel) + accel

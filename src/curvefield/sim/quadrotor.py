@@ -877,13 +877,13 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
         tau, omega, diag = controller._command(fld, prm, p, v, R, float(times[0]), None)
         _record(rec, 0, p, v, R, tau, omega, diag)
         return _result(rec, times, 1, "infeasible",
-                       f"max_thrust = {prm.max_thrust:.6g} N does not exceed the weight m g = "
+                       f"max_thrust = {prm.max_thrust:.15g} N does not exceed the weight m g = "
                        f"{prm.hover_thrust:.6g} N: the drone cannot hover")
 
     status, message = "success", f"flew {duration:.6g} s in {n_steps} steps"
     if n_needed > cap:
         status = "step limit"
-        message = (f"stopped at the step cap max_steps = {cap} at t = {times[-1]:.6g} s "
+        message = (f"stopped at the step cap max_steps = {cap} at t = {times[-1]:.15g} s "
                    f"before the final time {t0 + duration:.6g} s")
     prev = None
     count = T
@@ -892,7 +892,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
                 and np.linalg.norm(p) <= _DIVERGED_POSITION and np.linalg.norm(v) <= _DIVERGED_VELOCITY):
             count = k
             status = "diverged"
-            message = (f"the state left the finite range at t = {times[k]:.6g} s "
+            message = (f"the state left the finite range at t = {times[k]:.15g} s "
                        f"(|p| > {_DIVERGED_POSITION:g} m, |v| > {_DIVERGED_VELOCITY:g} m/s or non-finite); "
                        "lower the gains or the step")
             break
@@ -902,7 +902,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
             if k == 0:
                 raise
             count = k
-            status, message = "infeasible", f"the field failed at t = {times[k]:.6g} s: {exc}"
+            status, message = "infeasible", f"the field failed at t = {times[k]:.15g} s: {exc}"
             break
         prev = diag.psi
         _record(rec, k, p, v, R, tau, omega, diag)
@@ -911,7 +911,7 @@ def simulate_quadrotor(field: VectorField, p0: ArrayLike, duration: float, *,
         if diag.at_end:
             count = k + 1
             status = "end reached"
-            message = f"the closest point reached the final endpoint of the curve at t = {times[k]:.6g} s"
+            message = f"the closest point reached the final endpoint of the curve at t = {times[k]:.15g} s"
             break
         d_tau, d_omega = noise[k, 0], noise[k, 1:]
         rec["thrust_disturbance"][k] = d_tau
@@ -975,7 +975,7 @@ def _infeasible_from_run(rec, count, prm, field, t_end):
                 f"{_thrust_on_curve(field, prm, t_end):.4g} N")
     except ValueError:  # the estimate is a courtesy: the field may fail on its own curve (Assumption 3)
         need = ""
-    return (f"the thrust was saturated at max_thrust = {prm.max_thrust:.6g} N in {100 * frac:.0f} % of the "
+    return (f"the thrust was saturated at max_thrust = {prm.max_thrust:.15g} N in {100 * frac:.0f} % of the "
             f"second half of the flight and the distance did not converge (max {late:.3g} m in the last "
             f"quarter, {before:.3g} m before): the field's speed v_r needs more thrust than the drone has{need}")
 
