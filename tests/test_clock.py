@@ -323,4 +323,4 @@ def test_a_runs_message_names_the_clock_time_to_the_millisecond():
                           dr_dt=lambda s, t: np.stack([0.7 + 0 * s, 0 * s], -1))
     res = simulate_integrator(VectorField(seg, 0.6, ArctanGain(1.0)), [-1.0, 0.5], 1.0, t0=t0)
     assert res.status == "infeasible"
-    assert "t = 1700000000.25" in res.message
+    assert res.message.startswith("stopped at t = 1700000000.25:")
