@@ -247,15 +247,15 @@ def test_a_library_curve_with_a_time_origin_is_the_curve_at_tau(t0):
 def test_local_speed_of_the_issues_curve_at_a_unix_clock_is_its_closed_form():
     """A unit circle whose centre runs round a circle of radius 0.5 at 1 rad/s: v_m = 0.5.
 
-    The normal speed at ``s`` is ``0.5 |cos(s - t - pi/2)|``; its max over the 1024 coarse
-    samples is within ``0.5 (1 - cos(pi / 1024))`` of 0.5.
+    The normal speed at ``s`` is ``0.5 |cos(s - t - pi/2)|``, whose max over ``s`` is 0.5
+    at every ``t`` (between the coarse samples at most times: the sampled max is refined).
     """
     def r(s, t):
         return np.stack([np.cos(s) + 0.5 * np.cos(t), np.sin(s) + 0.5 * np.sin(t)], axis=-1)
 
     c = ParametricCurve(r, (0.0, TWO_PI), closed=True)
     for t in (0.0, 1e5, 1.7e9, -1e4):
-        assert 0.5 * np.cos(np.pi / 1024) - 1e-9 <= analysis.local_speed(c, [t]) <= 0.5 + 1e-9
+        assert analysis.local_speed(c, [t]) == pytest.approx(0.5, abs=1e-9)
 
 
 def test_time_scale_sets_the_step_of_the_time_differences():
@@ -312,3 +312,15 @@ def test_formula_keeps_its_time_arithmetic_as_written():
     X = np.array([[2.0, 0.1], [0.2, -1.7]])
     f, g = (VectorField(k, v_r=1.0, gain=ArctanGain(1.0)) for k in (c, ref))
     _close(f.jacobian(X, 1.7e9 + 0.75)[1], g.jacobian(X, 0.75)[1], "formula dPsi/dt")
+
+
+def test_a_runs_message_names_the_clock_time_to_the_millisecond():
+    """A segment sliding along itself at 0.7 m/s outruns a robot of v_r = 0.6 (Assumption
+    3 at its end): the run stops at once, and its message names the Unix time it started
+    at (six significant digits printed 1.7e+09, an hour's uncertainty)."""
+    t0 = 1.7e9 + 0.25
+    seg = ParametricCurve(lambda s, t: np.stack([s + 0.7 * (t - t0), 0 * s], -1), (0.0, 1.0), closed=False,
+                          dr_dt=lambda s, t: np.stack([0.7 + 0 * s, 0 * s], -1))
+    res = simulate_integrator(VectorField(seg, 0.6, ArctanGain(1.0)), [-1.0, 0.5], 1.0, t0=t0)
+    assert res.status == "infeasible"
+    assert res.message.startswith("stopped at t = 1700000000.25:")
