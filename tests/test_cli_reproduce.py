@@ -262,3 +262,117 @@ def test_row_rejects_non_finite_numbers():
         row("x", "q", 1.0, float("nan"))
     with pytest.raises(ValueError):
         row("x", "q", float("inf"), 1.0)
+
+
+# ----- experiments in parts: the RotorPy flights spread over the workers -----
+def test_plan_gives_every_rotorpy_flight_to_the_workers_longest_first():
+    """The full form: 12 RotorPy flights, 3 flights of our model and the own-gain demonstration are tasks of their
+    own; the other experiments are one task each; the longest start first."""
+    pytest.importorskip("rotorpy")
+    from curvefield.experiments import rotorpy_flights
+
+    plan = experiments._plan(list(NAMES), quick=False)
+    parts = [u.part for u in plan if u.experiment.name == "rotorpy"]
+    assert None not in parts and len(parts) == len(set(parts))
+    flights = [p for p in parts if p.split("/")[1] in {k for k, _, _ in rotorpy_flights.FLIGHTS}]
+    assert len(flights) == len(rotorpy_flights.TASKS) * len(rotorpy_flights.FLIGHTS) == 12
+    assert sorted(p for p in parts if p.endswith("/model")) == ["eight/model", "saddle/model", "trefoil/model"]
+    assert len(parts) == 12 + 3 + 1
+    assert sorted(u.experiment.name for u in plan if u.part is None) == sorted(n for n in NAMES if n != "rotorpy")
+    costs = [u.cost for u in plan]
+    assert costs == sorted(costs, reverse=True)
+    quick = [u.part for u in experiments._plan(["rotorpy"], quick=True)]
+    assert len(quick) == len(rotorpy_flights.TASKS) * (1 + len(rotorpy_flights._QUICK_FLIGHTS))
+
+
+_SHORT_ROTORPY = '''
+import os
+import pathlib
+
+from curvefield.experiments import rotorpy_flights as _flights
+
+_flights.QUICK_DURATION = 0.5  # the test sets the same values first and restores them
+_flights.TASKS = tuple(t for t in _flights.TASKS if t.name == "saddle")
+_LOG = pathlib.Path(__file__).with_name("parts.log")
+
+
+def parts(quick):
+    return _flights.parts(quick)
+
+
+def run_part(key, quick, seed, *, progress=None):
+    with open(_LOG, "a", encoding="utf-8") as fh:
+        fh.write(f"{key} {os.getpid()}\\n")
+    return _flights.run_part(key, quick, seed, progress=progress)
+
+
+def run(out_dir, quick, seed, *, progress=None, done=None):
+    return _flights.run(out_dir, quick, seed, progress=progress, done=done)
+'''
+
+
+def _report_body(path):
+    """report.md without the lines that carry times."""
+    return [ln for ln in path.read_text(encoding="utf-8").splitlines() if " s" not in ln and "seconds" not in ln]
+
+
+def test_rotorpy_flights_spread_over_two_workers_give_the_serial_result(monkeypatch, tmp_path):
+    """--quick form (shortened): the flights flown as parts in worker processes and assembled give the same rows,
+    paragraphs and figure, byte for byte, as the experiment run whole in this process (same seeds)."""
+    pytest.importorskip("rotorpy")
+    import os
+
+    from curvefield.experiments import rotorpy_flights
+
+    monkeypatch.setattr(rotorpy_flights, "QUICK_DURATION", 0.5)
+    monkeypatch.setattr(rotorpy_flights, "TASKS", tuple(t for t in rotorpy_flights.TASKS if t.name == "saddle"))
+    (tmp_path / "_cf_short_rotorpy.py").write_text(_SHORT_ROTORPY, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    exp = Experiment("short_rotorpy", "_cf_short_rotorpy", ("rotorpy_flights.png",), "the saddle in RotorPy")
+    monkeypatch.setattr(experiments, "EXPERIMENTS", EXPERIMENTS + (exp,))
+    monkeypatch.setattr(experiments, "NAMES", NAMES + ("short_rotorpy",))
+    one = experiments.reproduce(["short_rotorpy"], tmp_path / "one", quick=True, seed=4, jobs=1)
+    log = tmp_path / "parts.log"
+    assert not log.exists()  # run whole: no part was handed out
+    two = experiments.reproduce(["short_rotorpy"], tmp_path / "two", quick=True, seed=4, jobs=2)
+    assert two.settings["jobs"] == 2
+    ran = dict(line.split() for line in log.read_text(encoding="utf-8").splitlines() if line.startswith("saddle"))
+    assert set(ran) == {"saddle/model", "saddle/ctbr+wind", "saddle/velocity+wind"}
+    assert str(os.getpid()) not in ran.values()  # each flown in a worker process
+    (a,), (b,) = one.outcomes, two.outcomes
+    assert a.status == b.status == "ok", (a.message, b.message)
+    assert len(a.rows) > 10 and a.rows == b.rows and a.text == b.text
+    assert any(r["unit"] == "m/s" and "Delta_u" in r["quantity"] for r in a.rows)  # the flights were measured
+    png = "rotorpy_flights.png"
+    assert (tmp_path / "one" / png).read_bytes() == (tmp_path / "two" / png).read_bytes()
+    assert _report_body(one.report) == _report_body(two.report)
+
+
+_PARTED = '''
+def parts(quick):
+    return [("a", 1.0), ("b", 2.0)]
+
+
+def run_part(key, quick, seed, *, progress=None):
+    if key == "b":
+        raise RuntimeError("no b today")
+    return key
+
+
+def run(out_dir, quick, seed, *, progress=None, done=None):
+    return {"numbers": [], "files": [], "text": [str(done)]}
+'''
+
+
+def test_a_failing_part_fails_its_experiment_and_names_the_part(monkeypatch, tmp_path):
+    (tmp_path / "_cf_parted_experiment.py").write_text(_PARTED, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    exp = Experiment("parted", "_cf_parted_experiment", ("parted.png",), "in parts")
+    monkeypatch.setattr(experiments, "EXPERIMENTS", EXPERIMENTS + (exp,))
+    monkeypatch.setattr(experiments, "NAMES", NAMES + ("parted",))
+    seen = []
+    res = experiments.reproduce(["parted"], tmp_path / "out", jobs=2, progress=lambda *a: seen.append(a))
+    (o,) = res.outcomes
+    assert o.status == "failed" and not res.ok
+    assert o.message.startswith("part 'b': RuntimeError: no b today")
+    assert seen[-1] == ("parted", 1.0, "failed")

@@ -379,3 +379,16 @@ def test_quick_experiment_writes_its_figure_and_table(rotorpy, monkeypatch, tmp_
     du = [r for q, r in rows.items() if ", RotorPy, " in q and "Delta_u" in q]
     assert len(du) == 3 * len(rotorpy_flights._QUICK_FLIGHTS)
     assert all(np.isfinite(r["our_value"]) and r["our_value"] >= 0.0 for r in out.rows)
+
+
+def test_experiment_parts_name_every_flight_and_reject_unknown_ones(rotorpy, tmp_path):
+    from curvefield.experiments import rotorpy_flights
+
+    full = [k for k, _ in rotorpy_flights.parts(False)]
+    assert len(full) == len(set(full)) == 3 * (1 + len(rotorpy_flights.FLIGHTS)) + 1
+    assert all(c > 0.0 for _, c in rotorpy_flights.parts(True))
+    with pytest.raises(ValueError, match="unknown part 'eight/ctbr' of the quick form; valid: eight/model"):
+        rotorpy_flights.run_part("eight/ctbr", True, 0)  # the quick form flies only the windy flights
+    with pytest.raises(ValueError, match=r"done holds unknown parts \['saddle/hover'\]"):
+        rotorpy_flights.run(tmp_path, True, 0, done={"saddle/hover": None})
+    assert list(tmp_path.iterdir()) == []

@@ -16,11 +16,25 @@ It writes its figures (PNG) into ``out_dir`` and returns
 grids and short flights (the whole set in well under a minute); ``seed`` drives every
 random draw, so a seed gives the same numbers and figures.
 
+An experiment made of long independent pieces (the RotorPy flights) may also offer them
+to the workers one by one::
+
+    parts(quick: bool) -> sequence of (key: str, cost: float)
+    run_part(key: str, quick: bool, seed: int, *, progress=None) -> object (picklable)
+    run(out_dir, quick, seed, *, progress=None, done: dict | None = None) -> dict
+
+``cost`` is a rough figure of the part's work in seconds, used only to start the longest
+pieces first. ``run(..., done={key: run_part(key, quick, seed), ...})`` assembles the
+figures and rows from parts computed elsewhere and computes, itself and in order, the
+parts missing from ``done``; a part depends only on ``(key, quick, seed)``, so the result
+is the same whichever process computed which part (``run`` alone computes them all).
+
 :func:`reproduce` runs a selection of the experiments (in parallel worker processes when
-``jobs > 1``) and writes ``report.md`` and ``summary.json`` next to the figures (see
-:mod:`curvefield.experiments.report`). The registry :data:`EXPERIMENTS` imports each
-module only when it is run: an experiment whose module is missing or does not import
-(for instance a missing optional dependency) is reported as "not available".
+``jobs > 1``, the parts of an experiment spread over them) and writes ``report.md`` and
+``summary.json`` next to the figures (see :mod:`curvefield.experiments.report`). The
+registry :data:`EXPERIMENTS` imports each module only when it is run: an experiment whose
+module is missing or does not import (for instance a missing optional dependency) is
+reported as "not available".
 
 Examples
 --------
@@ -44,7 +58,7 @@ import time
 import traceback
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -230,7 +244,8 @@ class Outcome:
     status : str
         One of :data:`STATUSES`.
     seconds : float
-        Wall time.
+        Wall time of its work (of an experiment run in parts: the sum over its parts
+        and their assembly, the time it would take in one process).
     files : tuple of str
         Files written (relative to the output directory).
     rows : tuple of dict
@@ -271,17 +286,21 @@ class Reproduction:
         return [r for o in self.outcomes for r in o.rows]
 
 
-def _run_one(name: str, out_dir: str, quick: bool, seed: int, report: Callable | None) -> Outcome:
-    """Import and run one experiment; never raises (the outcome says what happened)."""
-    exp = get_experiment(name)
+def _run_one(experiment, out_dir: str, quick: bool, seed: int, report: Callable | None, done=None) -> Outcome:
+    """Import and run one experiment (an :class:`Experiment` or its name); never raises.
+
+    ``done`` (parts computed elsewhere, ``{key: value}``) is passed on to ``run``; the
+    outcome says what happened.
+    """
+    exp = experiment if isinstance(experiment, Experiment) else get_experiment(experiment)
     start = time.perf_counter()
     try:
         module = exp.load()
         run = module.run
     except Exception as exc:  # missing module or dependency, or a module that fails to import
-        return Outcome(name, exp.title, "not available", time.perf_counter() - start,
+        return Outcome(exp.name, exp.title, "not available", time.perf_counter() - start,
                        message=f"{type(exc).__name__}: {exc}")
-    kwargs = {}
+    kwargs = {} if done is None else {"done": done}
     if report is not None:
         try:
             if "progress" in inspect.signature(run).parameters:
@@ -292,14 +311,14 @@ def _run_one(name: str, out_dir: str, quick: bool, seed: int, report: Callable |
         res = run(pathlib.Path(out_dir), bool(quick), int(seed), **kwargs)
         if not isinstance(res, dict):
             raise TypeError(f"run() must return a dict, got {type(res).__name__}")
-        rows = tuple(_normalize_row(r, name) for r in res.get("numbers", ()))
+        rows = tuple(_normalize_row(r, exp.name) for r in res.get("numbers", ()))
         files = tuple(str(f) for f in res.get("files", ()))
         text = tuple(str(p) for p in res.get("text", ()))
     except Exception as exc:
         tb = traceback.format_exc(limit=6)
-        return Outcome(name, exp.title, "failed", time.perf_counter() - start,
+        return Outcome(exp.name, exp.title, "failed", time.perf_counter() - start,
                        message=f"{type(exc).__name__}: {exc}\n{tb}")
-    return Outcome(name, exp.title, "ok", time.perf_counter() - start, files, rows, text)
+    return Outcome(exp.name, exp.title, "ok", time.perf_counter() - start, files, rows, text)
 
 
 class _Throttle:
@@ -315,21 +334,179 @@ class _Throttle:
             self.sink(min(max(float(fraction), 0.0), 1.0), str(note))
 
 
-def _worker(name, out_dir, quick, seed, messages):
-    """Entry point of a worker process: a headless backend, then :func:`_run_one`."""
+# ----- the work of a pool: whole experiments, the parts of the others, their assembly -----
+
+#: Rough seconds of work of each experiment in full (quick: about a tenth), measured on 2 cores; only the order
+#: in which the workers start them depends on it (longest first).
+_COST = {"flights": 250.0, "manipulator": 60.0, "letters": 45.0, "trefoil": 35.0, "torus": 15.0,
+         "components": 10.0, "rotorpy": 1400.0}
+
+
+@dataclass(frozen=True)
+class _Unit:
+    """One task for a worker: a whole experiment (``part`` None) or one part of it; ``cost`` in rough seconds."""
+
+    experiment: Experiment
+    part: str | None
+    cost: float
+
+
+def _parts_of(exp: Experiment, quick: bool):
+    """The parts ``[(key, cost), ...]`` an experiment offers, or None (run it whole; also when it cannot load)."""
+    try:
+        module = exp.load()
+        offer = getattr(module, "parts", None)
+        if offer is None:
+            return None
+        parts = [(str(k), float(c)) for k, c in offer(bool(quick))]
+    except Exception:  # not available, or no usable parts: the whole run reports why
+        return None
+    keys = [k for k, _ in parts]
+    if not parts or len(set(keys)) != len(keys) or not all(math.isfinite(c) for _, c in parts):
+        return None
+    return parts
+
+
+def _plan(names, quick: bool) -> list[_Unit]:
+    """The tasks of a pool for the experiments ``names``, longest first (equal costs: in the registry's order).
+
+    An experiment with :func:`parts <curvefield.experiments>` contributes one task per part
+    (its assembly is submitted when they are done); the others one task each.
+    """
+    scale = 0.1 if quick else 1.0
+    units = []
+    for name in names:
+        exp = get_experiment(name)
+        parts = _parts_of(exp, quick)
+        if parts is None:
+            units.append(_Unit(exp, None, _COST.get(name, 0.0) * scale))
+        else:
+            units += [_Unit(exp, key, cost) for key, cost in parts]
+    order = sorted(range(len(units)), key=lambda i: (-units[i].cost, i))
+    return [units[i] for i in order]
+
+
+def _headless():
     import matplotlib
 
     matplotlib.use("Agg")
+
+
+def _worker(experiment, out_dir, quick, seed, messages, done=None):
+    """Entry point of a worker process for a whole experiment or its assembly: :func:`_run_one`."""
+    _headless()
     report = None
     if messages is not None:
-        report = _Throttle(lambda f, n: messages.put((name, f, n)))
-    return _run_one(name, out_dir, quick, seed, report)
+        report = _Throttle(lambda f, n: messages.put((experiment.name, None, f, n)))
+    return _run_one(experiment, out_dir, quick, seed, report, done)
 
 
-def _order_for_pool(names):
-    """Longest first, so the flights do not start last (a rough cost ranking)."""
-    cost = {"rotorpy": -1, "flights": 0, "manipulator": 1, "letters": 2, "trefoil": 3, "torus": 4, "components": 5}
-    return sorted(names, key=lambda n: cost.get(n, 9))
+@dataclass(frozen=True)
+class _PartDone:
+    """What a worker sends back for a part: its value, or the error (``ok`` False)."""
+
+    ok: bool
+    value: object
+    seconds: float
+    message: str = ""
+
+
+def _part_worker(experiment, key, quick, seed, messages) -> _PartDone:
+    """Entry point of a worker process for one part: ``run_part(key, quick, seed)``; never raises."""
+    _headless()
+    start = time.perf_counter()
+    report = None
+    if messages is not None:
+        report = _Throttle(lambda f, n: messages.put((experiment.name, key, f, n)))
+    try:
+        value = experiment.load().run_part(key, bool(quick), int(seed), progress=report)
+    except Exception as exc:
+        tb = traceback.format_exc(limit=6)
+        return _PartDone(False, None, time.perf_counter() - start, f"part {key!r}: {type(exc).__name__}: {exc}\n{tb}")
+    return _PartDone(True, value, time.perf_counter() - start)
+
+
+class _Progress:
+    """An experiment's fraction done from its parts' (90 %) and its assembly's (10 %) messages."""
+
+    def __init__(self, tell, plan):
+        self.tell = tell
+        self.parts: dict[str, dict[str, float]] = {}
+        for u in plan:
+            if u.part is not None:
+                self.parts.setdefault(u.experiment.name, {})[u.part] = 0.0
+
+    def __call__(self, name, part, fraction, note):
+        fraction = min(float(fraction), 0.99)  # 1.0 is told when the outcome arrives
+        if name not in self.parts:
+            self.tell(name, fraction, note)
+        elif part is None:  # the assembly
+            self.tell(name, 0.9 + 0.1 * fraction, note)
+        else:
+            done = self.parts[name]
+            done[part] = fraction
+            self.tell(name, 0.9 * sum(done.values()) / len(done), note)
+
+
+def _run_pool(selected, out: pathlib.Path, quick: bool, seed: int, jobs: int, plan, tell) -> dict[str, Outcome]:
+    """Run the ``plan`` on ``jobs`` worker processes; the outcome of every experiment."""
+    outcomes: dict[str, Outcome] = {}
+    waiting = {n: {u.part for u in plan if u.experiment.name == n and u.part is not None} for n in selected}
+    values: dict[str, dict] = {n: {} for n in selected}
+    spent = {n: 0.0 for n in selected}
+    failed: dict[str, str] = {}
+    progress = _Progress(tell, plan)
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Manager() as manager:
+        messages = manager.Queue()
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = {}
+            for u in plan:
+                if u.part is None:
+                    fut = pool.submit(_worker, u.experiment, str(out), quick, seed, messages)
+                else:
+                    fut = pool.submit(_part_worker, u.experiment, u.part, quick, seed, messages)
+                futures[fut] = u
+            pending = set(futures)
+            while pending:
+                done, pending = cf.wait(pending, timeout=0.25, return_when=cf.FIRST_COMPLETED)
+                _drain(messages, progress)
+                for fut in done:
+                    u = futures.pop(fut)
+                    name = u.experiment.name
+                    try:
+                        got = fut.result()
+                    except Exception as exc:  # the worker process itself died
+                        got = f"the worker process failed: {type(exc).__name__}: {exc}"
+                    if u.part is None:  # a whole experiment or an assembly
+                        if isinstance(got, Outcome):
+                            got = replace(got, seconds=got.seconds + spent[name])
+                        else:
+                            got = Outcome(name, u.experiment.title, "failed", spent[name], message=got)
+                        outcomes[name] = got
+                        tell(name, 1.0, got.status)
+                        continue
+                    if isinstance(got, _PartDone):
+                        spent[name] += got.seconds
+                        if got.ok:
+                            values[name][u.part] = got.value
+                        else:
+                            failed.setdefault(name, got.message)
+                    else:
+                        failed.setdefault(name, f"part {u.part!r}: {got}")
+                    waiting[name].discard(u.part)
+                    if waiting[name]:
+                        continue
+                    if name in failed:  # no assembly without every part
+                        outcomes[name] = Outcome(name, u.experiment.title, "failed", spent[name],
+                                                 message=failed[name])
+                        tell(name, 1.0, "failed")
+                    else:
+                        fut = pool.submit(_worker, u.experiment, str(out), quick, seed, messages, values.pop(name))
+                        futures[fut] = _Unit(u.experiment, None, 0.0)
+                        pending.add(fut)
+            _drain(messages, progress)
+    return outcomes
 
 
 def reproduce(names=None, out_dir="reproduction", *, quick: bool = False, seed: int = 0, jobs: int = 1,
@@ -348,7 +525,9 @@ def reproduce(names=None, out_dir="reproduction", *, quick: bool = False, seed: 
     seed : int
         Seed of every random draw (>= 0).
     jobs : int
-        Worker processes (>= 1). With 1 everything runs in this process.
+        Worker processes (>= 1). With 1 everything runs in this process. With more, the
+        workers take the experiments, and the parts of those that have parts (the
+        RotorPy flights), longest first; the numbers and figures are the same as with 1.
     progress : callable, optional
         ``progress(name, fraction, note)``, called from this process while the
         experiments run (``fraction`` of experiment ``name`` done, in ``[0, 1]``).
@@ -372,40 +551,22 @@ def reproduce(names=None, out_dir="reproduction", *, quick: bool = False, seed: 
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = min(int(jobs), len(selected))
     start = time.perf_counter()
+    plan = _plan(selected, bool(quick)) if jobs > 1 else []
+    jobs = min(int(jobs), len(plan)) if jobs > 1 else 1
 
     def tell(name, fraction, note):
         if progress is not None:
             progress(name, fraction, note)
 
-    outcomes: dict[str, Outcome] = {}
     if jobs == 1:
+        outcomes: dict[str, Outcome] = {}
         for n in selected:
             tell(n, 0.0, "starting")
             outcomes[n] = _run_one(n, str(out), quick, int(seed), _Throttle(lambda f, m, n=n: tell(n, f, m)))
             tell(n, 1.0, outcomes[n].status)
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Manager() as manager:
-            messages = manager.Queue()
-            with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-                futures = {pool.submit(_worker, n, str(out), quick, int(seed), messages): n
-                           for n in _order_for_pool(selected)}
-                pending = set(futures)
-                while pending:
-                    done, pending = cf.wait(pending, timeout=0.25, return_when=cf.FIRST_COMPLETED)
-                    _drain(messages, tell)
-                    for fut in done:
-                        n = futures[fut]
-                        try:
-                            outcomes[n] = fut.result()
-                        except Exception as exc:  # the worker process itself died
-                            exp = get_experiment(n)
-                            outcomes[n] = Outcome(n, exp.title, "failed", 0.0,
-                                                  message=f"the worker process failed: {type(exc).__name__}: {exc}")
-                        tell(n, 1.0, outcomes[n].status)
-                _drain(messages, tell)
+        outcomes = _run_pool(selected, out, bool(quick), int(seed), jobs, plan, tell)
     ordered = tuple(outcomes[n] for n in selected)
     settings = {"quick": bool(quick), "seed": int(seed), "jobs": jobs, "command": command,
                 "seconds": time.perf_counter() - start}
@@ -413,20 +574,21 @@ def reproduce(names=None, out_dir="reproduction", *, quick: bool = False, seed: 
     return Reproduction(ordered, out, report, summary, settings)
 
 
-def _drain(messages, tell):
+def _drain(messages, sink):
     while True:
         try:
-            name, fraction, note = messages.get_nowait()
+            name, part, fraction, note = messages.get_nowait()
         except queue_module.Empty:
             return
         except (EOFError, OSError):  # the manager went away
             return
-        tell(name, min(fraction, 0.99), note)  # 1.0 is told when the result arrives
+        sink(name, part, fraction, note)
 
 
 def default_jobs() -> int:
     """Worker processes used by default: 2 when the machine has 2 or more cores, else 1.
 
-    The flights dominate the run; more than two workers do not shorten it.
+    Two workers keep both cores of a 2-core machine busy (the RotorPy flights are spread
+    over them); more than the cores do not shorten the run.
     """
     return 2 if (os.cpu_count() or 1) >= 2 else 1

@@ -35,14 +35,17 @@ from ..field import VectorField
 from ..gains import ArctanGain
 from ..integrations import rotorpy as rp
 from ..sim import simulate_quadrotor
+from ..sim.result import SimulationResult
 from . import child_seed, new_figure, row, save_figure
 from .fig05_08_flights import EIGHT, SADDLE, flight_stats
 from .fig09_10_trefoil import KF as TREFOIL_KF
 from .fig09_10_trefoil import V_R as TREFOIL_V_R
 from .report import format_value
 
-# ``run`` is served by the module's __getattr__ (at the end), which checks for RotorPy first.
-__all__ = ["run", "Task", "TASKS", "FLIGHTS", "RATE_HZ", "CONTROL_HZ", "QUICK_DURATION", "VEHICLE"]  # noqa: F822
+# ``run``, ``parts`` and ``run_part`` are served by the module's __getattr__ (at the end), which checks for RotorPy
+# first.
+__all__ = ["run", "parts", "run_part", "Task", "TASKS", "FLIGHTS",  # noqa: F822
+           "RATE_HZ", "CONTROL_HZ", "QUICK_DURATION", "VEHICLE"]
 
 #: RotorPy's step rate, Hz (see :data:`curvefield.integrations.rotorpy.MIN_CTBR_RATE_HZ`).
 RATE_HZ = 500.0
@@ -54,8 +57,11 @@ QUICK_DURATION = 3.0
 VEHICLE = rp.Vehicle("hummingbird")
 # The log plots show values below this at this floor (a flight that starts on the curve has D = 0).
 _FLOOR = 1e-6
-# The demonstration of the Hummingbird's own body-rate gain (full form only), s.
+# The demonstration of the Hummingbird's own body-rate gain (full form only), s, and its part.
 _OWN_GAIN_DURATION = 10.0
+_OWN_GAIN = "eight/own gain"
+# Seconds of work per flown second (our model; RotorPy through each interface), for the order of the parts.
+_WORK_PER_SECOND = {"model": 0.4, "ctbr": 1.4, "velocity": 1.1}
 
 
 @dataclass(frozen=True)
@@ -134,25 +140,65 @@ def _measure(task, key, result, v_m) -> _Outcome:
     return _Outcome(task, key, result, st, v_m, "")
 
 
-def _fly_task(task: Task, quick: bool, seed: int, tell) -> list[_Outcome]:
+def _keys(quick: bool):
+    """The RotorPy flights ``(key, interface, wind)`` of each task in this form."""
+    return [k for k in FLIGHTS if not quick or k[0] in _QUICK_FLIGHTS]
+
+
+def _start(task: Task, quick: bool):
+    """The field, the flight time, the start and ``v_m`` of a task in this form."""
     curve = task.make_curve()
     field = VectorField(curve, task.v_r, ArctanGain(task.kf))
     duration = QUICK_DURATION if quick else task.duration
     p0 = curve.evaluate(0.0, 0.0) if (quick or task.x0 is None) else np.asarray(task.x0, dtype=float)
-    v_m = _v_m(curve, duration)
-    keys = [k for k in FLIGHTS if not quick or k[0] in _QUICK_FLIGHTS]
+    return field, duration, p0, _v_m(curve, duration)
+
+
+def _parts(quick: bool) -> tuple[tuple[str, float], ...]:
+    """Every flight as a part ``(key, cost)``: ``"task/model"``, ``"task/flight"`` (and the own-gain demonstration).
+
+    The cost is the flight time times the seconds of work per flown second measured on a
+    shared 2-core machine (RotorPy's step dominates, see benchmarks/README.md).
+    """
     out = []
-    tell(0.0, f"{task.name}: our model")
-    own = simulate_quadrotor(field, p0, duration, params=VEHICLE.quadrotor_params(), dt=1.0 / CONTROL_HZ)
-    out.append(_measure(task, "model", own, v_m))
-    for i, (key, iface, wind) in enumerate(keys):
-        tell(i / len(keys), f"{task.name}: {_LABELS[key]}")
-        note = f"{task.name}: {_LABELS[key]}"
+    for task in TASKS:
+        duration = QUICK_DURATION if quick else task.duration
+        out.append((f"{task.name}/model", _WORK_PER_SECOND["model"] * duration))
+        out += [(f"{task.name}/{key}", _WORK_PER_SECOND[iface] * duration) for key, iface, _ in _keys(quick)]
+    if not quick:
+        out.append((_OWN_GAIN, _WORK_PER_SECOND["ctbr"] * _OWN_GAIN_DURATION))
+    return tuple(out)
+
+
+def _run_part(key: str, quick: bool, seed: int, *, progress=None):
+    """One flight of :func:`_parts`: an ``_Outcome``, or ``(result, max D)`` for the own-gain demonstration.
+
+    Depends only on ``(key, quick, seed)``: the same flight in any process.
+    """
+    valid = [k for k, _ in _parts(quick)]
+    if key not in valid:
+        raise ValueError(f"unknown part {key!r} of the {'quick' if quick else 'full'} form; valid: {', '.join(valid)}")
+    tell = progress if progress is not None else (lambda fraction, note="": None)
+    if key == _OWN_GAIN:
+        tell(0.0, "eight: the Hummingbird's own body-rate gain")
+        out = _own_gain_demo(seed)
+        tell(1.0, "done")
+        return out
+    name, flight = key.split("/", 1)
+    task = next(t for t in TASKS if t.name == name)
+    field, duration, p0, v_m = _start(task, quick)
+    note = f"{task.name}: {_LABELS[flight]}"
+    tell(0.0, note)
+    res: SimulationResult
+    if flight == "model":
+        res = simulate_quadrotor(field, p0, duration, params=VEHICLE.quadrotor_params(), dt=1.0 / CONTROL_HZ)
+    else:
+        _, iface, wind = next(k for k in FLIGHTS if k[0] == flight)
         res = rp.fly(field, p0, duration, interface=iface, rate_hz=RATE_HZ, control_hz=CONTROL_HZ, wind=wind,
-                     vehicle=VEHICLE, seed=child_seed(seed, "rotorpy", task.name, key),
-                     progress=lambda f, i=i, note=note: tell((i + f) / len(keys), note))
-        out.append(_measure(task, key, res, v_m))
-    return out
+                     vehicle=VEHICLE, seed=child_seed(seed, "rotorpy", task.name, flight),
+                     progress=lambda f: tell(f, note))
+    tell(1.0, note)
+    return _measure(task, flight, res, v_m)
 
 
 def _fmt(v):
@@ -247,20 +293,27 @@ def _own_gain_demo(seed: int):
     return res, d
 
 
-def _run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None) -> dict:
-    """Fly the three tasks in RotorPy and with our model; the table, the rows and ``rotorpy_flights.png``."""
+def _run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None, done=None) -> dict:
+    """Fly the three tasks in RotorPy and with our model; the table, the rows and ``rotorpy_flights.png``.
+
+    ``done`` holds parts already flown elsewhere (``{key: run_part(key, quick, seed)}``,
+    see :func:`_parts`); the others are flown here, in order.
+    """
     out_dir = pathlib.Path(out_dir)
     tell_all = progress if progress is not None else (lambda fraction, note="": None)
-    weights = np.array([1.0 if quick else t.duration for t in TASKS])
-    starts = np.concatenate([[0.0], np.cumsum(weights)]) / weights.sum() * 0.93
-    outcomes = []
-    for i, task in enumerate(TASKS):
-        lo, hi = starts[i], starts[i + 1]
-        outcomes += _fly_task(task, quick, seed, lambda f, note, lo=lo, hi=hi: tell_all(lo + (hi - lo) * f, note))
-    demo = None
-    if not quick:
-        tell_all(0.93, "eight: the Hummingbird's own body-rate gain")
-        demo = _own_gain_demo(seed)
+    parts = _parts(quick)
+    flown = dict(done or {})
+    unknown = sorted(set(flown) - {k for k, _ in parts})
+    if unknown:
+        raise ValueError(f"done holds unknown parts {unknown}; valid: {', '.join(k for k, _ in parts)}")
+    todo = [(k, c) for k, c in parts if k not in flown]
+    total = sum(c for _, c in todo) or 1.0
+    at = 0.0
+    for key, cost in todo:
+        flown[key] = _run_part(key, quick, seed, progress=_within(tell_all, 0.95 * at / total, 0.95 * cost / total))
+        at += cost
+    outcomes = [flown[k] for k, _ in parts if k != _OWN_GAIN]
+    demo = flown.get(_OWN_GAIN)
     tell_all(0.97, "drawing")
     files = [save_figure(_draw(outcomes, TASKS), out_dir, "rotorpy_flights.png")]
 
@@ -328,6 +381,11 @@ def _run(out_dir: pathlib.Path, quick: bool, seed: int, *, progress=None) -> dic
     return {"files": files, "numbers": rows, "text": text}
 
 
+def _within(tell, lo: float, span: float):
+    """``tell`` for a part's fractions, mapped onto ``[lo, lo + span]`` of the experiment."""
+    return lambda fraction, note="": tell(lo + span * fraction, note)
+
+
 def _listing(values) -> str:
     return ", ".join(f"{v:g}" for v in values)
 
@@ -373,13 +431,14 @@ def _rotorpy_version() -> str:
 
 
 def __getattr__(name):
-    # The registry imports this module and then asks for ``run``: without RotorPy that
-    # raises the ImportError naming the extra, and the experiment is "not available".
-    if name == "run":
+    # The registry imports this module and then asks for ``run`` (or ``parts``): without RotorPy
+    # that raises the ImportError naming the extra, and the experiment is "not available".
+    served = {"run": _run, "parts": _parts, "run_part": _run_part}
+    if name in served:
         rp.require_rotorpy()
-        return _run
+        return served[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted(list(globals()) + ["run"])
+    return sorted(list(globals()) + ["run", "parts", "run_part"])
