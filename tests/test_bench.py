@@ -15,9 +15,11 @@ import pytest
 from curvefield.bench import formula_saddle, paper_field, saddle_formula, user_saddle
 from curvefield.cli import main
 
-CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
-         "user_saddle_single", "formula_saddle_batch", "formula_saddle_single", "sampled_ratio", "memory", "first_call",
-         "import")
+CASES = ("letter_batch", "letter_single", "letter_batch_kdtree", "letter_single_kdtree", "saddle_batch",
+         "saddle_single", "user_saddle_batch", "user_saddle_single", "formula_saddle_batch", "formula_saddle_single",
+         "sampled_ratio", "memory", "first_call", "import")
+FIELD_CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
+               "user_saddle_single", "formula_saddle_batch", "formula_saddle_single")
 
 
 def _numbers(obj):
@@ -58,7 +60,7 @@ def test_quick_run_writes_every_case_with_finite_numbers(quick):
 def test_quick_run_has_the_baseline_the_peer_column_and_the_machine(quick):
     _, res = quick
     by_id = {c["id"]: c for c in res["cases"]}
-    for cid in CASES[:6]:  # the field cases carry the paper's algorithm and our speed-up over it
+    for cid in FIELD_CASES:  # the field cases carry the paper's algorithm and our speed-up over it
         c = by_id[cid]
         assert c["baseline"] > 0.0 and c["speedup"] > 0.0 and c["baseline_n"] >= 1
         agree = c["extra"]["baseline_agreement"]
@@ -75,6 +77,66 @@ def test_quick_run_has_the_baseline_the_peer_column_and_the_machine(quick):
         assert m[key]
     assert "| case | measure | ours | target | mark |" in res["table"]
     assert res["quick"] is True
+
+
+def test_letter_is_judged_by_its_ratios_to_the_kdtree_query_of_the_same_run(quick):
+    """The letter's absolute rows are information; the ratio rows are ours / cKDTree's, both timed in this run."""
+    from curvefield.bench import LETTER_BATCH_MOONSHOT, LETTER_BATCH_RATIO, LETTER_SINGLE_RATIO
+
+    _, res = quick
+    by_id = {c["id"]: c for c in res["cases"]}
+    for absolute, ratio, target in (("letter_batch", "letter_batch_kdtree", LETTER_BATCH_RATIO),
+                                    ("letter_single", "letter_single_kdtree", LETTER_SINGLE_RATIO)):
+        a, r = by_id[absolute], by_id[ratio]
+        assert a["judged"] is False and r["judged"] is True
+        assert a["reference"] > 0.0 and a["vs_reference"] == pytest.approx(a["ours"] / a["reference"], rel=1e-12)
+        assert r["ours"] == a["vs_reference"] and r["target"] == target
+        assert r["passed"] is (r["ours"] <= target)
+    tm = by_id["letter_single_kdtree"]["extra"]
+    assert by_id["letter_single"]["reference"] == tm["tree_single"]  # one query(x) call, not the all-threads one
+    assert by_id["letter_batch"]["reference"] == tm["tree_batch"] and tm["samples"] == 1000
+    assert by_id["letter_batch_kdtree"]["stretch"] == LETTER_BATCH_MOONSHOT
+    for cid in FIELD_CASES:  # every field row has the same-run reference
+        assert by_id[cid]["vs_reference"] > 0.0
+    assert "letter_batch_kdtree" not in res["table"].split("absolute figures judged")[1].split("\n")[0]
+
+
+def test_closest_point_is_never_farther_than_the_nearest_sample(quick):
+    """A brute-force check in the bench: D(x) = min over the curve <= the nearest coarse sample's distance."""
+    _, res = quick
+    for key in ("letter_vs_baseline", "saddle_vs_baseline", "user_saddle_vs_baseline", "formula_saddle_vs_baseline"):
+        assert res["checks"][key]["distance_beyond_nearest_sample"] <= 1e-9, key
+
+
+def _fake_result(cases):
+    machine = dict(cpu="cpu", cores=2, usable_cores=2, load_average=None, platform="p", python="3", numpy="2",
+                   scipy="1", numba=None, curvefield="0", compiled_path=False, numba_threads=None, env={}, date="d")
+    return dict(quick=False, repeats=1, machine=machine, peer=dict(available=False, reason="no"), checks={},
+                cases=cases, errors=[], seconds=1.0)
+
+
+def _fake_case(cid, ours, target, **kw):
+    case = dict(id=cid, case=cid, measure="m", target=target, ours=ours, n=1, baseline=None, baseline_n=None,
+                speedup=None, peer=None, peer_speedup=None, reference=None, vs_reference=None, judged=True,
+                stretch=None, note="", error=None, extra={})
+    case.update(kw)
+    case["passed"] = ours <= target
+    return case
+
+
+def test_table_counts_only_judged_rows_as_misses_and_marks_the_moonshot():
+    from curvefield.bench import format_table
+
+    table = format_table(_fake_result([
+        _fake_case("absolute", 5.0, 1.0, judged=False),
+        _fake_case("ratio", 1.8, 2.0, stretch=1.5),
+        _fake_case("other", 3.0, 2.0),
+    ]))
+    assert "targets missed: other 3 vs <= 2 (1.5x the target)" in table
+    assert "| ratio | m | 1.8 | <= 2 (moonshot 1.5) | PASS; moonshot FAIL |" in table
+    assert "| absolute | m | 5 | <= 1 | (FAIL, info) |" in table
+    assert "for information): absolute 5 vs 1 (not met)" in table
+    assert "moonshots: ratio 1.8 vs <= 1.5 (not met)" in table
 
 
 def test_bench_usage_errors_return_2(capsys):

@@ -8,6 +8,13 @@ prints a table with
 
 - OUR figure (median over repeats),
 - the TARGET and a PASS/FAIL mark,
+- the REFERENCE: scipy's ``cKDTree.query`` of the same points on the curve's coarse
+  samples (all threads for a batch, one ``query(x)`` call per point for one point per
+  call: the bare nearest-sample query, the physical limit of a global closest point),
+  timed in turns with ours, and ours / it. The letter U is judged by these ratios
+  (``letter_batch_kdtree`` <= 2, moonshot 1.5; ``letter_single_kdtree`` <= 0.3); its
+  absolute rows are printed for information, since absolute microseconds move 2x between
+  days on a shared machine,
 - the BASELINE: the paper's algorithm of Sec. VI-A written plainly (:func:`paper_field`,
   one point at a time), timed on a subset of the same points, and our speed-up over it,
 - the PEER: UAIBot's ``Robot.vector_field`` on the same 1000-point letter, when
@@ -15,9 +22,10 @@ prints a table with
   subprocess, since importing it changes ``sys.path``, numpy's print options and more,
 
 and the machine and the date; ``--json`` writes the same numbers. Timings are absolute
-numbers on a possibly shared machine: read the ratios first (ours vs the baseline, run in
-the same process on the same points; ours vs the peer, run at the same time). Nothing
-here is a test: :func:`run` measures and returns the numbers, whatever they are.
+numbers on a possibly shared machine: read the ratios first (ours vs cKDTree and vs the
+baseline, run in the same process on the same points; ours vs the peer, run at the same
+time). Nothing here is a test: :func:`run` measures and returns the numbers, whatever
+they are.
 
 The memory, first-call and import cases run in fresh subprocesses of the same Python
 (``sys.executable``) with the same environment, so ``CURVEFIELD_NO_COMPILED=1``
@@ -130,6 +138,12 @@ def paper_field(r, x, t, v_r, kf, s0=0.0, s1=TWO_PI, m=1000, delta=1e-6, eps=1e-
 # The curves and fields of the cases.
 # ---------------------------------------------------------------------------------------
 
+#: The targets of the ratios to scipy's cKDTree query on the same points in the same run (issue 12): the letter U
+#: at once <= 2x the batch query (the moonshot 1.5x), one point per call <= 0.3x one query call.
+LETTER_BATCH_RATIO = 2.0
+LETTER_BATCH_MOONSHOT = 1.5
+LETTER_SINGLE_RATIO = 0.3
+
 SADDLE = dict(c1=5.0, c2=5.0, c3=3.5, omega1=0.05, omega2=0.025, h0=7.0)  # eq. (55), Sec. VI-C2
 SADDLE_T = 10.0  # s, the time at which the saddle cases are evaluated
 
@@ -228,7 +242,12 @@ class Row:
 
     ``baseline`` and ``peer`` are in the unit of ``ours`` (per point for a batch row: the
     paper's algorithm and UAIBot treat one point per call); ``speedup`` is
-    ``baseline / ours`` and ``peer_speedup`` ``peer / ours``.
+    ``baseline / ours`` and ``peer_speedup`` ``peer / ours``. ``reference`` is scipy's
+    ``cKDTree.query`` of the same points on the curve's coarse samples (all threads for a
+    batch, one call per point otherwise), in the unit of ``ours``, measured alternately
+    with ours; ``vs_reference`` is ``ours / reference``. A row that is not ``judged``
+    (an absolute figure that a ratio row judges in its place) is printed for information
+    and never counted as a miss; ``stretch`` is a second, harder target (the moonshot).
     """
 
     id: str
@@ -242,6 +261,10 @@ class Row:
     speedup: float | None = None
     peer: float | None = None
     peer_speedup: float | None = None
+    reference: float | None = None
+    vs_reference: float | None = None
+    judged: bool = True
+    stretch: float | None = None
     note: str = ""
     error: str | None = None
     extra: dict = _dc_field(default_factory=dict)
@@ -249,6 +272,10 @@ class Row:
     @property
     def passed(self) -> bool | None:
         return None if self.ours is None else bool(self.ours <= self.target)
+
+    @property
+    def stretch_passed(self) -> bool | None:
+        return None if self.ours is None or self.stretch is None else bool(self.ours <= self.stretch)
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -289,14 +316,65 @@ def _time_baseline(field, X, t, baseline, repeats):
     return base * 1e6, dict(min_cos=float(cos.min()), median_cos=float(np.median(cos)), points=int(X.shape[0]))
 
 
+def _interleaved(fns: dict, repeats: int) -> dict:
+    """Median wall time of each ``fn()`` of ``fns``, seconds, the functions taking turns in every repeat.
+
+    Taking turns exposes ours and the reference to the same moments of a shared machine,
+    so that their ratio holds when the absolute times move.
+    """
+    times: dict = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            gc.collect()
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def _time_with_kdtree(field, X, t, n_single, repeats):
+    """Ours and scipy's ``cKDTree.query`` on the curve's coarse samples at ``t``, on the same points, taking turns.
+
+    Returns us per point of one call on ``X`` (ours; ``cKDTree.query(X, workers=-1)``, all
+    threads) and us per call of one point per call (ours ``field(x, t)``; one
+    ``tree.query(x)`` call, and the same with ``workers=-1``, for information).
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.asarray(field.curve._coarse(field.curve_time(t))[1], dtype=float))
+    field(X[:10], t)  # warm-up: the compiled kernels come from numba's cache (or compile here)
+    field(X[0], t)
+    tree.query(X[:10], workers=-1)
+    tree.query(X[0])
+    one = [X[i] for i in range(n_single)]
+    batch = _interleaved(dict(ours=lambda: field(X, t), tree=lambda: tree.query(X, workers=-1)), repeats)
+    single = _interleaved(dict(ours=lambda: [field(x, t) for x in one], tree=lambda: [tree.query(x) for x in one],
+                               tree_all=lambda: [tree.query(x, workers=-1) for x in one]), repeats)
+    us = 1e6 / X.shape[0]
+    us1 = 1e6 / n_single
+    nearest = tree.query(X[:1000], workers=-1)[0]
+    beyond = float(np.max(field.evaluate(X[:1000], t).distance - nearest))
+    return dict(batch=batch["ours"] * us, single=single["ours"] * us1, tree_batch=batch["tree"] * us,
+                tree_single=single["tree"] * us1, tree_single_all_threads=single["tree_all"] * us1,
+                samples=int(tree.n), beyond_nearest_sample=beyond)
+
+
 def _pair(rows, field, t, X, n_single, baseline, n_base, repeats):
-    """Fill the batch row and the one-point-per-call row of one field, with the baseline."""
-    batch, single = _time_field(field, X, t, n_single, repeats)
+    """Fill the batch row and the one-point-per-call row of one field, with the baseline and the cKDTree reference.
+
+    Returns the agreement checks: with the paper's algorithm, and the largest amount by
+    which our distance exceeds the nearest sample's (never positive beyond rounding: the
+    closest point of the curve is at least as close as its nearest sample).
+    """
+    tm = _time_with_kdtree(field, X, t, n_single, repeats)
     base, agree = _time_baseline(field, X[:n_base], t, baseline, repeats)
-    for row, ours, n in zip(rows, (batch, single), (X.shape[0], n_single), strict=True):
+    for row, ours, ref, n in zip(rows, (tm["batch"], tm["single"]), (tm["tree_batch"], tm["tree_single"]),
+                                 (X.shape[0], n_single), strict=True):
         row.ours, row.n, row.baseline, row.baseline_n, row.speedup = ours, n, base, n_base, base / ours
+        row.reference, row.vs_reference = ref, ours / ref
         row.extra["baseline_agreement"] = agree
-    return agree
+        row.extra["kdtree"] = tm
+    return dict(agree, distance_beyond_nearest_sample=tm["beyond_nearest_sample"], samples=tm["samples"])
 
 
 def _sci(n: int) -> str:
@@ -569,8 +647,14 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
     N_mem = sz.memory_points
     R = {r.id: r for r in (
         Row("letter_batch", f"letter U of Fig. 4 (static, 2-D, 1000 points), N = {_sci(sz.letter_batch)} at once",
-            "us per point", 1.0),
-        Row("letter_single", "letter U, one point per call (a control loop)", "us per call", 10.0),
+            "us per point", 1.0, judged=False),
+        Row("letter_single", "letter U, one point per call (a control loop)", "us per call", 10.0, judged=False),
+        Row("letter_batch_kdtree", "letter U at once vs the bare nearest-sample query: ours / cKDTree.query(X, "
+            "workers=-1) on its 1000 samples, the same points, same run", "time per point, ratio", LETTER_BATCH_RATIO,
+            stretch=LETTER_BATCH_MOONSHOT),
+        Row("letter_single_kdtree", "letter U one point per call vs one nearest-sample query: ours field(x, t) / one "
+            "cKDTree.query(x) call (workers=1), the same points, same run", "time per call, ratio",
+            LETTER_SINGLE_RATIO),
         Row("saddle_batch", f"deforming saddle of eq. 55 (time-varying, 3-D, normalized, feedforward), built-in, "
             f"N = {_sci(sz.saddle_batch)}", "us per point", 3.0),
         Row("saddle_single", "built-in saddle, one point per call", "us per call", 30.0),
@@ -604,7 +688,18 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         rows = [R["letter_batch"], R["letter_single"]]
         checks["letter_vs_baseline"] = _pair(rows, f, 0.0, X, sz.letter_single, base, sz.baseline, repeats)
         for r in rows:
-            r.note = "baseline: Sec. VI-A on the same SampledCurve (its spline, s in [0, 1)), static: no re-solve"
+            r.note = ("baseline: Sec. VI-A on the same SampledCurve (its spline, s in [0, 1)), static: no re-solve; "
+                      "for information: judged by the ratios to cKDTree (letter_*_kdtree)")
+        for r, absolute in ((R["letter_batch_kdtree"], rows[0]), (R["letter_single_kdtree"], rows[1])):
+            r.ours, r.n, r.extra = absolute.vs_reference, absolute.n, dict(absolute.extra["kdtree"])
+        tm = R["letter_single_kdtree"].extra
+        R["letter_batch_kdtree"].note = (
+            f"ours {tm['batch']:.3g} us/pt, cKDTree.query(X, workers=-1) {tm['tree_batch']:.3g} us/pt on the "
+            f"{tm['samples']} samples (the curve's coarse samples), timed in turns")
+        R["letter_single_kdtree"].note = (
+            f"ours {tm['single']:.3g} us/call, one cKDTree.query(x) {tm['tree_single']:.3g} us/call (with "
+            f"workers=-1: {tm['tree_single_all_threads']:.3g} us/call, ratio "
+            f"{tm['single'] / tm['tree_single_all_threads']:.3g}), timed in turns")
         peer = state["peer"] = peer_uaibot(f, X[: sz.peer], repeats)
         if peer["available"]:
             for r in rows:
@@ -688,7 +783,8 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         r.extra = dict(runs=runs)
 
     for label, fn, ids in (
-        ("letter U (batch, one per call, baseline, UAIBot)", letter_case, ("letter_batch", "letter_single")),
+        ("letter U (batch, one per call, cKDTree, baseline, UAIBot)", letter_case,
+         ("letter_batch", "letter_single", "letter_batch_kdtree", "letter_single_kdtree")),
         ("deforming saddle, built-in", saddle_case, ("saddle_batch", "saddle_single")),
         ("deforming saddle, user's ParametricCurve", user_case, ("user_saddle_batch", "user_saddle_single")),
         ("deforming saddle, user's formula text", formula_case, ("formula_saddle_batch", "formula_saddle_single")),
@@ -702,7 +798,7 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
     return dict(
         benchmark="curvefield bench", quick=bool(quick), repeats=repeats, sizes=asdict(sz), machine=info,
         seconds=time.perf_counter() - t_start,
-        cases=[dict(asdict(r), passed=r.passed) for r in R.values()],
+        cases=[dict(asdict(r), passed=r.passed, stretch_passed=r.stretch_passed) for r in R.values()],
         peer=dict(name="UAIBot", **state["peer"]), checks=checks, errors=errors,
     )
 
@@ -730,8 +826,24 @@ def _machine_lines(m: dict) -> list[str]:
             f"(compiled path {compiled}{threads}), curvefield {m['curvefield']}{env}"]
 
 
+_FIELD_CHECKS = (("letter_vs_baseline", "letter U"), ("saddle_vs_baseline", "built-in saddle"),
+                 ("user_saddle_vs_baseline", "user's saddle"), ("formula_saddle_vs_baseline", "formula saddle"))
+
+
+def _mark(r: dict) -> str:
+    """PASS/FAIL against the target; in parentheses for a row judged by a ratio instead; the moonshot's too."""
+    if r["error"]:
+        return "ERROR"
+    mark = "PASS" if r["passed"] else "FAIL"
+    if not r.get("judged", True):
+        return f"({mark}, info)"
+    if r.get("stretch") is not None:
+        mark += "; moonshot " + ("PASS" if r["ours"] <= r["stretch"] else "FAIL")
+    return mark
+
+
 def _peer_cell(r: dict, peer: dict) -> str:
-    if not r["id"].startswith("letter"):
+    if r["id"] not in ("letter_batch", "letter_single"):
         return "—"
     if not peer["available"]:
         return f"not available: {peer['reason']}"
@@ -745,15 +857,18 @@ def format_table(result: dict) -> str:
     peer_head = (f"peer: UAIBot {peer['version']} ({peer['mode']}, in a subprocess)" if peer["available"]
                  else "peer: UAIBot")
     lines = [f"curvefield bench{quick} — {m['date']}, medians over {result['repeats']} repeats", *_machine_lines(m), "",
-             f"| case | measure | ours | target | mark | baseline: paper's Sec. VI-A, per point | ours vs baseline "
-             f"| {peer_head} |",
-             "| --- | --- | ---: | ---: | :---: | ---: | ---: | --- |"]
+             f"| case | measure | ours | target | mark | cKDTree.query, same points: time, ours / it "
+             f"| baseline: paper's Sec. VI-A, per point | ours vs baseline | {peer_head} |",
+             "| --- | --- | ---: | ---: | :---: | ---: | ---: | ---: | --- |"]
     for r in result["cases"]:
-        mark = "ERROR" if r["error"] else ("PASS" if r["passed"] else "FAIL")
+        target = f"<= {_num(r['target'])}"
+        if r.get("stretch") is not None:
+            target += f" (moonshot {_num(r['stretch'])})"
         ours = _num(r["ours"]) if r["error"] is None else f"error: {r['error']}"
+        ref = "—" if r.get("reference") is None else f"{_num(r['reference'])}, {_num(r['vs_reference'])}x"
         base = "—" if r["baseline"] is None else f"{_num(r['baseline'])} us (on {r['baseline_n']} points)"
         speed = "—" if r["speedup"] is None else f"{_num(r['speedup'])}x"
-        lines.append(f"| {r['case']} | {r['measure']} | {ours} | <= {_num(r['target'])} | {mark} | {base} | {speed} "
+        lines.append(f"| {r['case']} | {r['measure']} | {ours} | {target} | {_mark(r)} | {ref} | {base} | {speed} "
                      f"| {_peer_cell(r, peer)} |")
     notes: dict[str, list[str]] = {}
     for r in result["cases"]:
@@ -761,12 +876,17 @@ def format_table(result: dict) -> str:
             notes.setdefault(r["note"], []).append(r["id"])
     lines += ["", "notes:"] + [f"- {', '.join(ids)}: {note}" for note, ids in notes.items()]
     lines += ["", "checks (the fields agree):"]
-    for key, label in (("letter_vs_baseline", "letter U"), ("saddle_vs_baseline", "built-in saddle"),
-                       ("user_saddle_vs_baseline", "user's saddle"), ("formula_saddle_vs_baseline", "formula saddle")):
+    for key, label in _FIELD_CHECKS:
         if key in c:
             a = c[key]
             lines.append(f"- ours vs the paper's algorithm, {label}: cosine between the two fields min "
                          f"{a['min_cos']:.6f}, median {a['median_cos']:.9f} on {a['points']} points")
+    beyond = [(label, c[key]) for key, label in _FIELD_CHECKS if "distance_beyond_nearest_sample" in c.get(key, {})]
+    if beyond:
+        lines.append("- ours vs the nearest coarse sample (cKDTree), largest D_ours - D_sample on the first 1000 points"
+                     " (<= 0: the closest point is never farther than a sample): "
+                     + ", ".join(f"{label} {a['distance_beyond_nearest_sample']:.2e} ({a['samples']} samples)"
+                                 for label, a in beyond))
     for key, label in (("user_saddle_vs_builtin_max_abs_psi_difference", "user's saddle (numpy refinement)"),
                        ("formula_saddle_vs_builtin_max_abs_psi_difference", "formula saddle (compiled)")):
         if key in c:
@@ -785,10 +905,20 @@ def format_table(result: dict) -> str:
         ]
     else:
         lines.append(f"- peer UAIBot not available: {peer['reason']}")
-    fails = [r for r in result["cases"] if r["passed"] is False]
+    fails = [r for r in result["cases"] if r["passed"] is False and r.get("judged", True)]
     missed = "; ".join(f"{r['id']} {_num(r['ours'])} vs <= {_num(r['target'])} ({r['ours'] / r['target']:.3g}x "
                        f"the target)" for r in fails)
     lines += ["", f"targets missed: {missed or 'none'}"]
+    info = [r for r in result["cases"] if not r.get("judged", True) and r["passed"] is not None]
+    if info:
+        lines.append("absolute figures judged by a ratio instead (for information): " + "; ".join(
+            f"{r['id']} {_num(r['ours'])} vs {_num(r['target'])} ({'met' if r['passed'] else 'not met'})"
+            for r in info))
+    moon = [r for r in result["cases"] if r.get("stretch") is not None and r["ours"] is not None]
+    if moon:
+        lines.append("moonshots: " + "; ".join(
+            f"{r['id']} {_num(r['ours'])} vs <= {_num(r['stretch'])} "
+            f"({'met' if r['ours'] <= r['stretch'] else 'not met'})" for r in moon))
     if result["errors"]:
         lines.append("errors: " + "; ".join(result["errors"]))
     lines.append(f"total {result['seconds']:.0f} s")
