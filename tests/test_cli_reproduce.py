@@ -312,8 +312,9 @@ def run(out_dir, quick, seed, *, progress=None, done=None):
 
 
 def _report_body(path):
-    """report.md without the lines that carry times."""
-    return [ln for ln in path.read_text(encoding="utf-8").splitlines() if " s" not in ln and "seconds" not in ln]
+    """report.md from the paper's numbers on (what comes before says how long it took, with how many workers)."""
+    text = path.read_text(encoding="utf-8")
+    return text[text.index("## The paper's numbers next to ours"):]
 
 
 def test_rotorpy_flights_spread_over_two_workers_give_the_serial_result(monkeypatch, tmp_path):
@@ -346,6 +347,8 @@ def test_rotorpy_flights_spread_over_two_workers_give_the_serial_result(monkeypa
     png = "rotorpy_flights.png"
     assert (tmp_path / "one" / png).read_bytes() == (tmp_path / "two" / png).read_bytes()
     assert _report_body(one.report) == _report_body(two.report)
+    assert "sums its parts" in two.report.read_text(encoding="utf-8")  # its time is the work of its parts
+    assert "sums its parts" not in one.report.read_text(encoding="utf-8")
 
 
 _PARTED = '''

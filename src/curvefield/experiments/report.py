@@ -121,6 +121,9 @@ def write_report(outcomes, out_dir: pathlib.Path, settings: dict) -> tuple[pathl
         figs = ", ".join(f"[{f}]({f})" for f in o.files if f.endswith(".png")) or "—"
         status = o.status if o.status == "ok" else f"**{o.status}**"
         lines.append(f"| {o.name} | {status} | {o.seconds:.1f} | {figs} |")
+    if (settings.get("jobs") or 1) > 1:
+        lines += ["", "Time: the work of each experiment in the workers; an experiment flown in parts (rotorpy) sums "
+                  "its parts, which ran side by side, so the times add up to more than the total."]
     lines += [
         "",
         "## The paper's numbers next to ours",
