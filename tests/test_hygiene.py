@@ -33,7 +33,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 PUBLIC_MODULES = ("curvefield", "curvefield.curves", "curvefield.analysis", "curvefield.sim", "curvefield.guidance",
                   "curvefield.sweep", "curvefield.animate")
 #: The subcommands of ``curvefield``.
-SUBCOMMANDS = ("reproduce", "bench", "sweep", "field", "simulate")
+SUBCOMMANDS = ("reproduce", "bench", "sweep", "field", "simulate", "compile")
 # Dunder methods that are part of a class's public interface (the others are Python's protocol).
 _PUBLIC_DUNDERS = ("__init__", "__call__")
 _TOOL_TIMEOUT = 600  # seconds: a cap, far above the ~20 s of a cold mypy run on 2 cores

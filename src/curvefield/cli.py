@@ -30,6 +30,7 @@ examples:
   curvefield bench                                the speed table: ours, the targets, the paper's algorithm, UAIBot
   curvefield bench --quick --json bench.json      reduced sizes (seconds), and the numbers as JSON
   curvefield sweep examples/sweep_prop3.yaml --quick   Prop. 3 on many perturbed runs, on Dask
+  curvefield compile                              build every compiled kernel now (a Docker image, a robot)
 """
 
 _BENCH_HELP = """\
@@ -44,6 +45,14 @@ _REPRODUCE_HELP = """\
 Regenerate the paper's figures (Sec. VI and Appendix) as PNG files, a report.md with a
 table of the paper's printed numbers next to ours and why they differ, and a
 summary.json with the same numbers.
+"""
+
+
+_COMPILE_HELP = """\
+Compile every numba kernel the package ships, for each kind of curve (sampled, long
+sampled, moving points, torus, library formulas, formula text, a user's numpy curve),
+into numba's cache, so that no later process compiles: run it when building a Docker
+image or provisioning a robot. Prints the seconds each kind took (near 0 when cached).
 """
 
 
@@ -63,7 +72,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``, ``sweep``,
-    ``field``, ``simulate``)."""
+    ``field``, ``simulate``, ``compile``)."""
     from . import __version__, bench, commands, sweep
 
     parser = _Parser(prog="curvefield", description="Constructive time-varying vector fields (Rezende, Goncalves, "
@@ -105,7 +114,41 @@ def build_parser() -> argparse.ArgumentParser:
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     commands.add_simulate_arguments(sim)
     sim.set_defaults(handler=_simulate, parser=sim)
+    cmp = sub.add_parser("compile", help="build every compiled kernel ahead of time (a Docker image, a robot)",
+                         description=_COMPILE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    cmp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    cmp.set_defaults(handler=_compile, parser=cmp)
     return parser
+
+
+def _compile(args, argv) -> int:
+    from . import precompile
+
+    names = [name for name, _ in precompile.cases()]
+    bar = None
+    if not args.no_progress:
+        try:
+            from tqdm import tqdm
+        except ImportError:  # the 'reproduce' extra is not installed: the lines below say it all
+            tqdm = None
+        if tqdm is not None:
+            bar = tqdm(total=len(names), file=sys.stderr, unit="kind", dynamic_ncols=True, desc="compile ")
+
+    def progress(name, seconds):
+        print(f"{seconds:8.2f} s  {name}", flush=True)
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        done = precompile.compile_all(progress)
+    except RuntimeError as exc:
+        print(f"curvefield compile: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{sum(s for _, s in done):8.2f} s  in all ({len(done)} kinds of curve)")
+    return 0
 
 
 def main(argv=None) -> int:

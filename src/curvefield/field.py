@@ -29,7 +29,7 @@ from ._ends import end_weights
 from ._one_point import PythonOnePoint, python_one_point
 from ._validate import as_bool, as_choice, as_finite_array, as_int, as_nonnegative, as_points, as_positive, as_time
 from .curves.base import Curve, central_times
-from .errors import AssumptionError, DegenerateCurveError
+from .errors import AssumptionError, CurveEvaluationError, DegenerateCurveError
 from .gains import Gain, GainLike, as_gain
 from .projection import FLAT_TOL, REFINE_TOL, _coarse_geometry, project, project_numpy, refine
 
@@ -242,6 +242,31 @@ class VectorField:
         if one is None:  # False: neither applies
             self._one_point = _compiled.one_point(self, t) or python_one_point(self, t) or False
         return np.array(psi).reshape(shape + (self.curve.dim,))
+
+    def warm_up(self, t: float | None = None) -> None:
+        """Build now whatever the field's calls compile on first use (numba kernels).
+
+        Calls the field the ways a control loop does, at one point of the curve at the
+        clock time ``t`` (default ``t_origin``, the curve's ``t = 0``): ``field(x, t)``
+        (the general call, then the one-point call it prepares), :meth:`evaluate`
+        without and with ``prev`` (as :class:`~curvefield.Guidance` calls it) and
+        :meth:`jacobian`. A cold cache then compiles here, once, and never at the first
+        tick of a loop. A field the curve outruns at that time (Assumption 3) or whose
+        curve fails there is left to raise at its real call: its kernels are built
+        before they run. Cheap when everything is compiled already (milliseconds).
+        """
+        t = self.t_origin if t is None else as_time(t)
+        ct = t - self.t_origin
+        _, pts = self.curve._coarse(ct)
+        x = np.array(pts[pts.shape[0] // 2], dtype=np.float64)
+        try:
+            self(x, t)
+            self(x, t)  # the one-point call made by the first
+            self.evaluate(x, t)
+            self.evaluate(x, t, prev=np.ones_like(x))
+            self.jacobian(x, t)
+        except (AssumptionError, DegenerateCurveError, CurveEvaluationError):
+            pass
 
     def evaluate(self, x: ArrayLike, t: float = 0.0, prev: ArrayLike | None = None) -> FieldSample:
         """The field and all its parts at ``x (..., n)``.

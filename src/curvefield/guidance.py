@@ -33,7 +33,7 @@ import threading
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validate import as_points, as_time
+from ._validate import as_bool, as_points, as_time
 from .field import FieldSample, VectorField
 
 __all__ = ["Guidance"]
@@ -47,6 +47,10 @@ class Guidance:
     field : VectorField
         The field ``Psi(x, t)`` of eq. (25). It is only read, so one field may serve a
         whole fleet, each robot with its own :class:`Guidance`.
+    warm_up : bool
+        Build the field's compiled kernels now (:meth:`VectorField.warm_up`), so that a
+        cold cache compiles at construction, before the control loop starts, and never
+        at its first tick (default True).
 
     Attributes
     ----------
@@ -91,10 +95,12 @@ class Guidance:
     (True, True)
     """
 
-    def __init__(self, field: VectorField) -> None:
+    def __init__(self, field: VectorField, *, warm_up: bool = True) -> None:
         if not isinstance(field, VectorField):
             raise TypeError(f"field must be a VectorField, got {type(field).__name__}")
         self.field = field
+        if as_bool(warm_up, "warm_up"):
+            field.warm_up()  # compile here, never at the first tick of the control loop
         self._lock = threading.Lock()
         self._reset()
 

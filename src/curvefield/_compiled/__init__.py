@@ -67,7 +67,12 @@ def available() -> bool:
         import numba
     except Exception:  # any failure to import means: use numpy
         return False
-    return not bool(numba.config.DISABLE_JIT) and os.environ.get("CURVEFIELD_NO_COMPILED", "") == ""
+    on = not bool(numba.config.DISABLE_JIT) and os.environ.get("CURVEFIELD_NO_COMPILED", "") == ""
+    if on:
+        from .notice import install
+
+        install()  # one line on stderr when a kernel is first compiled
+    return on
 
 
 class Kernel:

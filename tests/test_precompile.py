@@ -1,0 +1,128 @@
+"""Compiling ahead of time: the first-compile notice, ``VectorField.warm_up`` (and
+``Guidance`` calling it at construction), and ``curvefield compile``."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from curvefield import ArctanGain, Guidance, SampledCurve, VectorField, _compiled, closest_point
+from curvefield.cli import main
+from curvefield.curves import ellipse, figure_eight, from_formulas, trefoil
+
+numba = pytest.importorskip("numba")
+pytestmark = pytest.mark.skipif(not _compiled.available(), reason="the compiled engine is off")
+
+
+def _fresh(module):
+    """A new, uncached numba function said to live in ``module`` (compiles on its first call)."""
+    def probe(x):
+        return x + 1.0
+    probe.__module__ = module
+    return numba.njit(probe)
+
+
+@pytest.fixture
+def notice(monkeypatch):
+    from curvefield._compiled import notice as mod
+
+    mod.install()
+    monkeypatch.setitem(mod._state, "said", False)  # as in a new process
+    return mod
+
+
+def test_the_first_compile_of_a_process_says_one_line_and_only_for_our_kernels(notice, caplog):
+    caplog.set_level(logging.WARNING, logger="curvefield")
+    _fresh("elsewhere")(1.0)  # another library's kernel: not ours to announce
+    assert not caplog.records
+    _fresh("curvefield._probe")(1.0)
+    _fresh("curvefield._probe")(2.0)  # a second compile in the same process: silent
+    lines = [r for r in caplog.records if r.name == "curvefield"]
+    assert len(lines) == 1 and lines[0].levelno == logging.WARNING
+    assert lines[0].getMessage() == notice.MESSAGE and "curvefield compile" in notice.MESSAGE
+
+
+def test_the_notice_is_silenced_through_logging(notice, caplog):
+    logger = logging.getLogger("curvefield")
+    old = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        _fresh("curvefield._probe")(1.0)
+    finally:
+        logger.setLevel(old)
+    assert not [r for r in caplog.records if r.name == "curvefield"]
+
+
+def test_a_cached_kernel_says_nothing(notice, caplog):
+    caplog.set_level(logging.WARNING, logger="curvefield")
+    field = VectorField(ellipse(2.0, 1.0), v_r=1.0, gain=ArctanGain(1.0))
+    field.warm_up()  # may compile (and say so) now, never again below
+    notice._state["said"] = False
+    caplog.clear()
+    field(np.array([0.3, 0.2]), 0.0)
+    assert not caplog.records
+
+
+def test_guidance_warms_the_field_up_the_ways_its_commands_call_it(monkeypatch):
+    calls = []
+    real = VectorField.evaluate
+
+    def spy(self, x, t=0.0, prev=None):
+        calls.append(prev is not None)
+        return real(self, x, t, prev)
+
+    monkeypatch.setattr(VectorField, "evaluate", spy)
+    field = VectorField(figure_eight(), v_r=1.2, gain=ArctanGain(2.0), t_origin=1.7e9)
+    Guidance(field)
+    # The first command (no previous command) and the later ones (with it), and the
+    # one-point call prepared: all before the loop's first tick.
+    assert False in calls and True in calls and field._one_point
+    calls.clear()
+    Guidance(field, warm_up=False)
+    assert calls == []
+    with pytest.raises(TypeError, match="warm_up"):
+        Guidance(field, warm_up="yes")
+
+
+def test_warm_up_leaves_an_assumption_error_to_the_real_call():
+    # A circle translating at 2 m/s outruns v_r = 1 (Assumption 3) everywhere.
+    moving = SampledCurve(lambda t: np.stack([np.cos(_U) + 2.0 * t, np.sin(_U)], axis=-1))
+    field = VectorField(moving, v_r=1.0, gain=ArctanGain(1.0))
+    field.warm_up()  # builds, does not raise
+    from curvefield.errors import AssumptionError
+    with pytest.raises(AssumptionError):
+        field(np.array([3.0, 0.0]), 0.0)
+
+
+_U = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+
+
+def test_curvefield_compile_builds_what_every_curve_of_each_kind_needs(capsys):
+    from numba.core import event
+
+    assert main(["compile", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    from curvefield import precompile
+    for name, _ in precompile.cases():
+        assert name in out
+    assert "in all (8 kinds of curve)" in out
+    # Other curves of the same kinds, in other dimensions: nothing left to compile.
+    others = [
+        trefoil(),  # a library formula in 3-D
+        SampledCurve(np.stack([np.cos(_U), np.sin(_U), 0.1 * np.cos(3 * _U)], axis=-1)),  # 3-D points
+        from_formulas(["2*cos(s)", "sin(s)*(1 + 0.1*t)", "0.3*sin(2*s)"]),
+    ]
+    with event.install_recorder("numba:compile") as rec:
+        for curve in others:
+            VectorField(curve, v_r=1.0, gain=ArctanGain(1.0), on_fast_curve="saturate").warm_up()
+            closest_point(curve, np.zeros((3, curve.dim)))
+    compiled = {getattr(ev.data.get("dispatcher"), "py_func", None) for _, ev in rec.buffer}
+    assert not {f.__qualname__ for f in compiled if f is not None}
+
+
+def test_curvefield_compile_with_the_engine_off_says_so(monkeypatch, capsys):
+    monkeypatch.setattr(_compiled, "available", lambda: False)
+    assert main(["compile", "--no-progress"]) == 1
+    assert "nothing to compile" in capsys.readouterr().err
