@@ -126,3 +126,38 @@ def test_curvefield_compile_with_the_engine_off_says_so(monkeypatch, capsys):
     monkeypatch.setattr(_compiled, "available", lambda: False)
     assert main(["compile", "--no-progress"]) == 1
     assert "nothing to compile" in capsys.readouterr().err
+
+
+def _entry_points():
+    """The compiled functions the package calls from Python (the kernels' entry points)."""
+    from curvefield._compiled import field, projection
+    return {"evaluate_batch": field.evaluate_batch, "project_batch": projection.project_batch,
+            "coarse_batch": projection.coarse_batch}
+
+
+def test_read_only_fortran_and_strided_inputs_compile_nothing_new():
+    """One signature per entry point: inputs that differ only in their flags (read-only,
+    Fortran order, strided) are passed as C-contiguous writable copies, not compiled
+    again as new numba types (each such type cost a whole second compile of the kernel)."""
+    from numba import types
+
+    from curvefield import ParametricCurve
+    from curvefield.curves import letter
+
+    X = np.random.default_rng(3).uniform(-3.0, 3.0, (80, 2))
+    read_only = X.copy()
+    read_only.flags.writeable = False
+    one = X[0].copy()
+    one.flags.writeable = False
+    user = ParametricCurve(lambda s, t: np.stack([2.0 * np.cos(s), np.sin(s)], axis=-1))
+    for curve in (letter("U"), ellipse(2.0, 1.0), user):
+        field = VectorField(curve, v_r=1.0, gain=ArctanGain(1.0))
+        for A in (read_only, np.asfortranarray(X), np.repeat(X, 2, axis=0)[::2], one):
+            field(A, 0.0)
+            field(A, 0.0)  # the one-point call, for a single point
+            field.evaluate(A, 0.0, prev=np.ones(2))
+            closest_point(curve, A)
+    for name, dispatcher in _entry_points().items():
+        for signature in dispatcher.signatures:
+            odd = [a for a in signature if isinstance(a, types.Array) and (a.layout != "C" or not a.mutable)]
+            assert not odd, f"{name} compiled for {odd}"

@@ -48,8 +48,8 @@ from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
 
-__all__ = ["available", "kernel_for", "Kernel", "evaluate", "psi", "one_point", "OnePoint", "coarse_candidates",
-           "gain_code", "GAIN_CODES"]
+__all__ = ["available", "kernel_for", "Kernel", "kernel_array", "evaluate", "psi", "one_point", "OnePoint",
+           "coarse_candidates", "gain_code", "GAIN_CODES"]
 
 _MEMO = "_compiled_kernel_memo"  # attribute of a curve's __dict__: a pure cache
 _COARSE_TERMS = "_compiled_coarse_terms"  # the coarse stage's terms of a Python curve's samples (a cache)
@@ -73,6 +73,21 @@ def available() -> bool:
 
         install()  # one line on stderr when a kernel is first compiled
     return on
+
+
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as the kernels' one array type: C-contiguous and writable, of ``dtype``.
+
+    numba compiles a kernel once per argument type, and a read-only or strided array is
+    another type: the whole kernel would be compiled again (minutes on a cold cache) for
+    an input that only differs in its flags. A copy is made only when ``a`` is not
+    already of that type; the kernels never write into their inputs.
+    """
+    if type(a) is np.ndarray and a.dtype == dtype:
+        flags = a.flags
+        if flags.c_contiguous and flags.writeable:
+            return a
+    return np.array(a, dtype=dtype, order="C")
 
 
 class Kernel:
@@ -122,18 +137,17 @@ class Kernel:
         from .field import evaluate_batch
         from .projection import INDEX_MIN_SAMPLES, build_index, chunks_for, expanded_terms, project_batch
 
-        f8 = np.float64
         self.kind = int(kind)
         self.closed = bool(closed)
         self.dynamic = bool(dynamic)
         self.static = bool(static)
-        self.params = np.ascontiguousarray(params, dtype=f8)
-        self.knots = np.ascontiguousarray(knots, dtype=f8)
-        self.coef = np.ascontiguousarray(coef, dtype=f8)
-        self.offset = np.ascontiguousarray(offset, dtype=f8)
-        self.grid = np.ascontiguousarray(grid, dtype=f8)
-        self.pts = np.ascontiguousarray(pts, dtype=f8)
-        self.periods = np.ascontiguousarray(periods, dtype=f8)
+        self.params = kernel_array(params)
+        self.knots = kernel_array(knots)
+        self.coef = kernel_array(coef)
+        self.offset = kernel_array(offset)
+        self.grid = kernel_array(grid)
+        self.pts = kernel_array(pts)
+        self.periods = kernel_array(periods)
         self.s0, self.s1 = float(s_range[0]), float(s_range[1])
         self.spacing = float(spacing)
         self.scale = float(scale)
@@ -176,7 +190,7 @@ class Kernel:
     def _prologue(self, X, t, K, field, vectors=False):
         if self.t is not None and t != self.t:
             raise ValueError(f"this kernel was built for t = {self.t!r}, got t = {t!r}; call kernel_for(curve, t)")
-        X = np.ascontiguousarray(X, dtype=np.float64)
+        X = kernel_array(X)
         Kc = min(int(K), self.m)
         lay = self._layouts.get(Kc)
         if lay is None:
@@ -324,7 +338,7 @@ def _sampled_kernel(curve, t, index=None):
     else:
         from .curves import measure_coarse
 
-        pts = np.ascontiguousarray(coarse, dtype=np.float64)
+        pts = kernel_array(coarse)
         spacing, scale = measure_coarse(pts, curve.closed, periods, bool(np.any(periods > 0.0)))
     return Kernel(kind=0, closed=curve.closed, dynamic=False, static=curve.is_static, params=np.zeros(0),
                   knots=spline.knots, coef=spline.coef, offset=spline.offset, grid=grid, pts=coarse,
@@ -404,11 +418,11 @@ def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
     memo = curve.__dict__.get(_COARSE_TERMS)
     if memo is None or memo[0] is not pts:
         periods = _periods_array(curve)
-        pts_c = np.ascontiguousarray(pts, dtype=np.float64)
+        pts_c = kernel_array(pts)
         memo = (pts, pts_c, periods) + tuple(expanded_terms(pts_c, bool(np.any(periods > 0.0))))
         curve.__dict__[_COARSE_TERMS] = memo
     _, pts, periods, centre, bT, bsq = memo
-    X = np.ascontiguousarray(X, dtype=np.float64)
+    X = kernel_array(X)
     N = X.shape[0]
     K = min(int(K), pts.shape[0])
     idx = np.zeros((N, K), dtype=np.int64)
@@ -462,7 +476,9 @@ class OnePoint:
         self.lo, self.hi = lay.psi.start, lay.psi.stop
 
     def __call__(self, x: np.ndarray, t: float):
-        if self.curve_dict.get(_MEMO) is not self.kernel or not math.isfinite(t) or not x.flags.c_contiguous:
+        flags = x.flags  # a read-only or strided x would be another numba type: the general path copies it
+        if self.curve_dict.get(_MEMO) is not self.kernel or not math.isfinite(t) or not (flags.c_contiguous
+                                                                                        and flags.writeable):
             return None
         for v in x.tolist():
             if not abs(v) <= _MAX_COORDINATE:
