@@ -28,7 +28,7 @@ import numpy as np
 
 from .errors import DegenerateCurveError
 
-__all__ = ["END_FADE_FRACTION", "fade", "fade_slope", "fade_widths", "end_weights"]
+__all__ = ["END_FADE_FRACTION", "fade", "fade_float", "fade_slope", "fade_widths", "end_weights"]
 
 #: The default zone of each end: this fraction of the parameter range ``s1 - s0``.
 END_FADE_FRACTION = 0.05
@@ -37,6 +37,12 @@ END_FADE_FRACTION = 0.05
 def fade(u: np.ndarray) -> np.ndarray:
     """The profile ``phi(u)``: ``u (2 - u)`` on ``[0, 1]``, 1 above (``u >= 0``)."""
     u = np.minimum(np.maximum(u, 0.0), 1.0)
+    return u * (2.0 - u)
+
+
+def fade_float(u: float) -> float:
+    """:func:`fade` on a Python float (the one-point call's arithmetic)."""
+    u = min(max(u, 0.0), 1.0)
     return u * (2.0 - u)
 
 

@@ -25,8 +25,9 @@ import operator
 import numpy as np
 
 from . import _compiled
-from ._ends import END_FADE_FRACTION
+from ._ends import fade_float, fade_widths
 from ._validate import MAX_COORDINATE
+from .errors import DegenerateCurveError
 from .projection import FLAT_TOL, MAX_REFINE_ITER, REFINE_TOL, REPLICA_REACH, _coarse_geometry, coarse_stage
 
 __all__ = ["PythonOnePoint", "python_one_point"]
@@ -228,27 +229,15 @@ class PythonOnePoint:
         s0, s1 = curve.s_range
         widths = self._widths
         if widths is None:
-            if self.end_fade is None:
-                widths = (END_FADE_FRACTION * (s1 - s0),) * 2
-            else:
-                speed = [math.sqrt(_dot(d, d)) for d in curve._dr_ds(np.array([s0, s1]), t).tolist()]
-                if not (speed[0] > 0.0 and speed[1] > 0.0):
-                    return None
-                first, final = self.end_fade / speed[0], self.end_fade / speed[1]
-                if not (math.isfinite(first) and math.isfinite(final)):
-                    return None
-                widths = (first, final) if self.sign < 0.0 else (final, first)
+            try:
+                widths = fade_widths(curve, t, self.end_fade, self.sign < 0.0)
+            except DegenerateCurveError:
+                return None  # an end's tangent vanishes: the general path raises
             if self.end_fade is None or curve.is_static:
                 self._widths = widths
         final, first = (s0, s1) if self.sign < 0.0 else (s1, s0)
-        w = _fade(self.sign * (final - s) / widths[0])
-        return w, w * _fade(self.sign * (s - first) / widths[1])
-
-
-def _fade(u: float) -> float:
-    """``_ends.fade`` on a float."""
-    u = min(max(u, 0.0), 1.0)
-    return u * (2.0 - u)
+        w = fade_float(self.sign * (final - s) / widths[0])
+        return w, w * fade_float(self.sign * (s - first) / widths[1])
 
 
 def python_one_point(field, t: float) -> PythonOnePoint | None:

@@ -256,8 +256,7 @@ class VectorField:
         before they run. Cheap when everything is compiled already (milliseconds).
         """
         t = self.t_origin if t is None else as_time(t)
-        ct = t - self.t_origin
-        _, pts = self.curve._coarse(ct)
+        _, pts = self.curve._coarse(self.curve_time(t))
         x = np.array(pts[pts.shape[0] // 2], dtype=np.float64)
         try:
             self(x, t)
@@ -322,7 +321,7 @@ class VectorField:
     def _inputs(self, x, t):
         """Points ``(N, n)``, the curve's time and ``x``'s leading shape."""
         X = as_points(x, self.curve.dim, "x")
-        t = as_time(t) - self.t_origin
+        t = self.curve_time(t)
         shape = X.shape[:-1]
         return X.reshape(-1, self.curve.dim), t, shape
 
