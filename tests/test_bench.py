@@ -17,7 +17,8 @@ from curvefield.cli import main
 
 CASES = ("letter_batch", "letter_single", "letter_batch_kdtree", "letter_single_kdtree", "saddle_batch",
          "saddle_single", "user_saddle_batch", "user_saddle_single", "formula_saddle_batch", "formula_saddle_single",
-         "sampled_ratio", "memory", "first_call", "import")
+         "sampled_ratio", "memory", "first_call", "first_call_cold", "import")
+NOT_QUICK = ("first_call_cold",)  # a cold compile: measured by the full run only
 FIELD_CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
                "user_saddle_single", "formula_saddle_batch", "formula_saddle_single")
 
@@ -50,6 +51,10 @@ def test_quick_run_writes_every_case_with_finite_numbers(quick):
     assert [c["id"] for c in res["cases"]] == list(CASES)
     for c in res["cases"]:
         assert c["error"] is None, c
+        if c["id"] in NOT_QUICK:
+            assert c["ours"] is None and c["passed"] is None and "--quick" in c["note"]
+            assert "not measured" in res["table"]
+            continue
         assert math.isfinite(c["ours"]) and c["ours"] >= 0.0, c
         assert math.isfinite(c["target"]) and c["target"] > 0.0, c
         assert c["passed"] in (True, False)

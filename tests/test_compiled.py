@@ -14,6 +14,8 @@ Compilation is paid once per machine (``cache=True``); the module is skipped wit
 
 from __future__ import annotations
 
+import contextlib
+import pathlib
 import subprocess
 import sys
 
@@ -34,6 +36,7 @@ from curvefield import (
 )
 from curvefield import projection as np_projection
 from curvefield._compiled import projection as c_projection
+from curvefield._compiled import rows
 from curvefield._ends import END_FADE_FRACTION
 from curvefield.curves import circle, deforming_saddle, ellipse, figure_eight, letter, segment, trefoil
 from curvefield.projection import _coarse_geometry
@@ -231,14 +234,25 @@ def test_special_points_are_flagged_alike():
     np.testing.assert_allclose(got["distance"], ref["distance"], rtol=1e-12)
 
 
+@contextlib.contextmanager
+def spread_over(threads):
+    """Batches split over ``threads`` threads, whatever the machine's cores."""
+    rows.set_threads(threads)
+    try:
+        yield
+    finally:
+        rows.set_threads(None)
+
+
 def test_batch_equals_loop():
-    """The parallel batch, the serial path and one point per call give identical bits."""
+    """The batch split over threads, the serial path and one point per call give identical bits."""
     curve = CASES["letter-U"][0]
     X = _points("letter-U", curve, 0.0, seed=5)
-    X = np.concatenate([X] * 4)  # above PARALLEL_MIN_POINTS
-    assert X.shape[0] >= c_projection.PARALLEL_MIN_POINTS
+    X = np.concatenate([X] * 8)
     k = _compiled.kernel_for(curve, 0.0)
-    batch = k.project(X, 0.0)
+    with spread_over(3):
+        assert rows.runs_for(X.shape[0]) > 1
+        batch = k.project(X, 0.0)
     for i in range(0, X.shape[0], 17):
         one = k.project(X[i:i + 1], 0.0)
         for key in PROJ_KEYS:
@@ -269,7 +283,6 @@ def test_unsupported_curves_and_gains_stay_on_numpy():
 def test_constants_match_the_numpy_kernel():
     from curvefield._compiled import field as c_field
 
-    assert _compiled._PARALLEL_MIN == c_projection.PARALLEL_MIN_POINTS
     assert _compiled.GAIN_CODES == {ArctanGain: c_field.GAIN_ARCTAN, RationalGain: c_field.GAIN_RATIONAL}
     assert c_projection.REFINE_TOL == np_projection.REFINE_TOL
     assert c_projection.MAX_REFINE_ITER == np_projection.MAX_REFINE_ITER
@@ -483,14 +496,16 @@ def test_previous_command_breaks_ties_like_numpy(name):
 
 
 def test_a_changed_source_drops_every_cached_kernel(tmp_path):
-    """numba checks only a function's own file: any edit in the package must drop the cache."""
+    """numba checks only a function's own file: an edit to any kernel module must drop the
+    cache; an edit to a module without kernels keeps it."""
     from curvefield._compiled._jit import STAMP, drop_stale_cache
 
-    (tmp_path / "a.py").write_text("x = 1\n")
-    (tmp_path / "b.py").write_text("y = 2\n")
+    (tmp_path / "curves.py").write_text("x = 1\n")
+    (tmp_path / "field.py").write_text("y = 2\n")
+    (tmp_path / "rows.py").write_text("z = 3\n")
     cache = tmp_path / "__pycache__"
     cache.mkdir()
-    kernels = [cache / "a.f-1.py311.nbi", cache / "b.g-2.py311.1.nbc"]
+    kernels = [cache / "curves.f-1.py311.nbi", cache / "field.g-2.py311.1.nbc"]
     for f in kernels:
         f.write_bytes(b"machine code")
     assert drop_stale_cache(tmp_path)  # no stamp yet: dropped
@@ -499,9 +514,19 @@ def test_a_changed_source_drops_every_cached_kernel(tmp_path):
         f.write_bytes(b"machine code")
     assert not drop_stale_cache(tmp_path)  # unchanged sources: kept
     assert all(f.exists() for f in kernels)
-    (tmp_path / "b.py").write_text("y = 3\n")  # the other module changed
+    (tmp_path / "rows.py").write_text("z = 4\n")  # no kernels there
+    assert not drop_stale_cache(tmp_path)
+    (tmp_path / "field.py").write_text("y = 3\n")  # the other kernel module changed
     assert drop_stale_cache(tmp_path)
     assert not any(f.exists() for f in kernels)
+
+
+def test_the_stamp_covers_every_module_with_kernels():
+    from curvefield._compiled._jit import KERNEL_MODULES
+
+    folder = pathlib.Path(_compiled.__file__).parent
+    defining = {f.name for f in folder.glob("*.py") if "@njit" in f.read_text() or f.name == "_jit.py"}
+    assert defining == set(KERNEL_MODULES)
 
 
 @pytest.mark.parametrize("name", ["letter-U", "saddle", "segment-3d", "sampled-torus-loop", "figure-eight"])
@@ -544,3 +569,33 @@ def test_one_point_call_follows_the_fields_settings_and_checks_its_input():
     with pytest.raises(AssumptionError):
         for q in p:
             fast(q.copy(), 3.0)
+
+
+def test_rows_cover_the_batch_once_and_or_the_statuses():
+    """run_rows: every row in exactly one run, runs of consecutive rows, statuses OR'd."""
+    seen = []
+    lock = __import__("threading").Lock()
+
+    def fn(tag, lo, hi):
+        with lock:
+            seen.append((lo, hi))
+        return 4 if lo == 0 else (1 if hi == N else 0)
+
+    N = 10 * rows.MIN_ROWS_PER_RUN
+    with spread_over(3):
+        assert rows.run_rows(fn, ("x",), N) == 5
+        assert len(seen) == rows.runs_for(N) > 1
+    cover = np.zeros(N, dtype=int)
+    for lo, hi in seen:
+        cover[lo:hi] += 1
+    assert (cover == 1).all()
+    seen.clear()
+    assert rows.run_rows(fn, ("x",), rows.PARALLEL_MIN_POINTS - 1) == 4 and len(seen) == 1  # small: one run
+
+
+def test_set_threads_rejects_bad_counts():
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="n must be a positive int or None"):
+            rows.set_threads(bad)
+    with spread_over(1):
+        assert rows.threads() == 1 and rows.runs_for(10**6) == 1

@@ -18,10 +18,11 @@ import pytest
 
 pytest.importorskip("numba")
 
-from test_compiled import PROJ_KEYS, assert_projection_equal  # the same tolerances
+from test_compiled import PROJ_KEYS, assert_projection_equal, spread_over  # the same tolerances
 
 from curvefield import SampledCurve, _compiled
 from curvefield._compiled import projection as c_projection
+from curvefield._compiled import rows
 from curvefield.curves import letter
 from curvefield.curves.letters import _OUTLINES, _filleted_pieces
 from curvefield.projection import _coarse_geometry, project_numpy
@@ -186,12 +187,13 @@ def test_indexed_in_higher_dimensions(n):
 
 
 def test_indexed_batch_equals_single_points():
-    """The parallel batch and one point per call give identical bits."""
+    """The batch split over threads and one point per call give identical bits."""
     curve = _curve("wiggly", 20000)
     k, _ = _kernels(curve)
-    X = np.concatenate([_points("wiggly", curve, seed=8)] * 2)
-    assert X.shape[0] >= c_projection.PARALLEL_MIN_POINTS
-    batch = k.project(X, 0.0)
+    X = np.concatenate([_points("wiggly", curve, seed=8)] * 4)
+    with spread_over(3):
+        assert rows.runs_for(X.shape[0]) > 1
+        batch = k.project(X, 0.0)
     for i in range(0, X.shape[0], 13):
         one = k.project(X[i:i + 1], 0.0)
         for key in PROJ_KEYS:
@@ -204,11 +206,11 @@ def test_indexed_field_equals_scan(name):
     closest point, the field's parts, the flags (batch and single points)."""
     curve = _curve(name, 20000)
     k, brute = _kernels(curve)
-    X = _points(name, curve, seed=5)
-    assert X.shape[0] >= c_projection.PARALLEL_MIN_POINTS
-    for rows in (X, X[3:4]):
-        got, status = k.evaluate(rows, 0.0, 1.5, 0, 2.0, with_candidates=True)
-        ref, ref_status = brute.evaluate(rows, 0.0, 1.5, 0, 2.0, with_candidates=True)
+    X = np.concatenate([_points(name, curve, seed=5)] * 4)
+    for Q in (X, X[3:4]):
+        with spread_over(3):
+            got, status = k.evaluate(Q, 0.0, 1.5, 0, 2.0, with_candidates=True)
+        ref, ref_status = brute.evaluate(Q, 0.0, 1.5, 0, 2.0, with_candidates=True)
         assert status == ref_status
         assert set(got) == set(ref) and "psi" in got
         for key in got:

@@ -537,10 +537,11 @@ print(json.dumps(dict(import_s=t1 - t0, first_call_s=t2 - t0, saddle_first_call_
 _IMPORT_CHILD = "import time; t0 = time.perf_counter(); import curvefield; print(time.perf_counter() - t0)"
 
 
-def _child(code, *args, timeout=600):
-    """Run ``code`` in a fresh ``sys.executable`` with this environment; its last stdout line."""
+def _child(code, *args, timeout=600, env=None):
+    """Run ``code`` in a fresh ``sys.executable`` with this environment (updated by
+    ``env``); its last stdout line."""
     proc = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ))
+                          timeout=timeout, env={**os.environ, **(env or {})})
     if proc.returncode != 0:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
         raise RuntimeError(f"the benchmark subprocess failed with status {proc.returncode}: {tail}")
@@ -576,9 +577,9 @@ def machine() -> dict:
     compiled = bool(_compiled.available())
     threads = None
     if compiled:
-        import numba
+        from ._compiled.rows import threads as batch_threads
 
-        threads = int(numba.get_num_threads())
+        threads = batch_threads()
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -668,7 +669,9 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
             f"N = {_sci(sz.sampled_batch)}", "time per point, ratio", 3.0),
         Row("memory", f"figure-eight of eq. 54, {_sci(N_mem)} points in 3-D, one call", "peak RSS increase, MB",
             500.0),
-        Row("first_call", "import curvefield + first field call (letter U), kernels cached", "seconds", 2.0),
+        Row("first_call", "import curvefield + first field call (letter U), kernels cached", "seconds", 0.5),
+        Row("first_call_cold", "import curvefield + first field call (letter U), empty numba cache (every kernel "
+            "compiled)", "seconds", 10.0),
         Row("import", "import curvefield", "seconds", 0.5),
     )}
     r_formula = saddle_formula(**SADDLE)[0]
@@ -774,6 +777,21 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
                   f"of the others is reported; the saddle's first call then adds {saddle:.2f} s")
         r.extra = dict(runs=runs)
 
+    # 9b: the same on an empty cache: the cold compile (~40 s: not with --quick).
+    def cold_case():
+        r = R["first_call_cold"]
+        if quick:
+            r.note = "not measured with --quick (a cold compile takes tens of seconds); run curvefield bench"
+            return
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="curvefield-cold-") as cache:
+            run = json.loads(_child(_FIRST_CALL_CHILD, env={"NUMBA_CACHE_DIR": cache, "CURVEFIELD_CACHE_DIR": ""}))
+        r.ours, r.n = run["first_call_s"], 1
+        r.note = (f"a fresh subprocess with NUMBA_CACHE_DIR an empty folder: {run['first_call_s']:.1f} s, then the "
+                  f"saddle's first call {run['saddle_first_call_s']:.2f} s more (the same kernels)")
+        r.extra = dict(run=run)
+
     # 10: import curvefield.
     def import_case():
         runs = [float(_child(_IMPORT_CHILD)) for _ in range(sz.import_runs)]
@@ -791,6 +809,7 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         (f"sampled curve, m = {m_small} vs {m_big}", sampled_case, ("sampled_ratio",)),
         (f"memory of a {N_mem}-point call (subprocess)", memory_case, ("memory",)),
         ("first call after import (subprocesses)", first_case, ("first_call",)),
+        ("first call on an empty cache (subprocess)", cold_case, ("first_call_cold",)),
         ("import curvefield (subprocesses)", import_case, ("import",)),
     ):
         _guard(label, fn, [R[i] for i in ids], errors, progress)
@@ -834,6 +853,8 @@ def _mark(r: dict) -> str:
     """PASS/FAIL against the target; in parentheses for a row judged by a ratio instead; the moonshot's too."""
     if r["error"]:
         return "ERROR"
+    if r["ours"] is None:
+        return "not measured"
     mark = "PASS" if r["passed"] else "FAIL"
     if not r.get("judged", True):
         return f"({mark}, info)"

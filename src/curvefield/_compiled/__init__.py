@@ -47,6 +47,7 @@ from ..curves.formula import FormulaCurve
 from ..curves.parametric import ParametricCurve
 from ..curves.sampled import SampledCurve
 from ..gains import ArctanGain, RationalGain
+from .rows import run_rows
 
 __all__ = ["available", "kernel_for", "Kernel", "kernel_array", "evaluate", "psi", "one_point", "OnePoint",
            "coarse_candidates", "gain_code", "GAIN_CODES"]
@@ -61,7 +62,8 @@ def available() -> bool:
 
     Switched off by ``NUMBA_DISABLE_JIT=1`` (the kernels would run as slow Python) or
     ``CURVEFIELD_NO_COMPILED=1`` (keep the numpy path). Read once per process. The first
-    call imports numba (~0.2 s).
+    call imports numba and the kernel modules (~0.3 s; see :func:`_load_kernels` for
+    where their cache lives).
     """
     try:
         import numba
@@ -72,7 +74,26 @@ def available() -> bool:
         from .notice import install
 
         install()  # one line on stderr when a kernel is first compiled
+        _load_kernels(numba)
     return on
+
+
+def _load_kernels(numba) -> None:
+    """Import the kernel modules, their cache in ``CURVEFIELD_CACHE_DIR`` when it is set.
+
+    numba picks a function's cache directory when the function is defined: next to the
+    sources when that folder is writable, else ``NUMBA_CACHE_DIR``, else the user's cache
+    (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba``). ``CURVEFIELD_CACHE_DIR`` sets it for
+    this package's kernels only (numba's setting is restored for the user's own code).
+    """
+    folder = os.environ.get("CURVEFIELD_CACHE_DIR", "")
+    before = numba.config.CACHE_DIR
+    if folder:
+        numba.config.CACHE_DIR = folder
+    try:
+        from . import curves, field, program, projection  # noqa: F401  (defines the kernels)
+    finally:
+        numba.config.CACHE_DIR = before
 
 
 def kernel_array(a, dtype=np.float64) -> np.ndarray:
@@ -130,12 +151,12 @@ class Kernel:
     __slots__ = ("kind", "closed", "dynamic", "static", "params", "knots", "coef", "offset", "grid", "pts",
                  "periods", "s0", "s1", "spacing", "scale", "centre", "bT", "bsq", "dim", "m", "t",
                  "supports_field", "indexed", "caps", "ranges", "_layouts", "_head", "_tail",
-                 "_index_args", "_field_args", "_project_batch", "_evaluate_batch", "_chunks_for")
+                 "_index_args", "_field_args", "_project_batch", "_evaluate_batch")
 
     def __init__(self, *, kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
                  s_range, spacing, scale, t, supports_field, index=None):
         from .field import evaluate_batch
-        from .projection import INDEX_MIN_SAMPLES, build_index, chunks_for, expanded_terms, project_batch
+        from .projection import INDEX_MIN_SAMPLES, build_index, expanded_terms, project_batch
 
         self.kind = int(kind)
         self.closed = bool(closed)
@@ -181,7 +202,6 @@ class Kernel:
         self._field_args = (*self._head, self.static, *self._tail, *self._index_args)
         self._project_batch = project_batch
         self._evaluate_batch = evaluate_batch
-        self._chunks_for = chunks_for
 
     def __repr__(self) -> str:
         return (f"Kernel(kind={self.kind}, n={self.dim}, m={self.m}, closed={self.closed}, "
@@ -199,8 +219,7 @@ class Kernel:
         # the candidates' distance vectors only where asked for (K n columns more a row)
         F = np.empty((N, (lay.WF_field if field else lay.WF_project) + (lay.WF_vectors if vectors else 0)))
         B = np.empty((N, lay.WB_field if field else lay.WB_project), dtype=np.bool_)
-        chunks = self._chunks_for(N) if N >= _PARALLEL_MIN else 0
-        return X, Kc, lay, F, B, chunks
+        return X, Kc, lay, F, B
 
     def project(self, X, t, tie_tolerance: float = 1e-8, K: int = 8, tie_atol: float = 0.0) -> dict:
         """The closest points of ``X (N, n)`` at ``t``: the dict of ``projection.project``.
@@ -211,9 +230,9 @@ class Kernel:
         the arrays are views of two row-per-point buffers. No validation: ``X`` must be
         finite with ``n`` columns, ``t`` and the tolerances floats, ``K >= 1`` an int.
         """
-        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, False, True)
-        self._project_batch(*self._head, *self._tail, *self._index_args, X, float(t), float(tie_tolerance), Kc,
-                            float(tie_atol), F, B, chunks)
+        X, Kc, lay, F, B = self._prologue(X, t, K, False, True)
+        run_rows(self._project_batch, (*self._head, *self._tail, *self._index_args, X, float(t),
+                                       float(tie_tolerance), Kc, float(tie_atol), F, B), X.shape[0])
         out = {k: (B if isb else F)[:, ix] for k, isb, ix in lay.project_keys}
         out["candidates_distance_vector"] = F[:, lay.cand_D_project].reshape(X.shape[0], Kc, self.dim)
         return out
@@ -255,11 +274,11 @@ class Kernel:
         """
         if not self.supports_field:
             raise ValueError("this kernel cannot compute the field (time-varying SampledCurve): use numpy")
-        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True, with_candidates)
-        status = self._evaluate_batch(*self._head, self.static, *self._tail, *self._index_args, X, float(t),
-                                      float(tie_tolerance), Kc, float(tie_atol), float(v_r), int(gain), float(kf),
-                                      bool(normalized), bool(reverse), bool(saturate), _fade_arg(end_fade), F, B,
-                                      chunks)
+        X, Kc, lay, F, B = self._prologue(X, t, K, True, with_candidates)
+        status = run_rows(self._evaluate_batch, (*self._head, self.static, *self._tail, *self._index_args, X,
+                                                 float(t), float(tie_tolerance), Kc, float(tie_atol), float(v_r),
+                                                 int(gain), float(kf), bool(normalized), bool(reverse),
+                                                 bool(saturate), _fade_arg(end_fade), F, B), X.shape[0])
         keys = lay.field_keys_all if with_candidates else lay.field_keys
         out = {k: (B if isb else F)[:, ix] for k, isb, ix in keys}
         if with_candidates:
@@ -270,13 +289,12 @@ class Kernel:
             tie_tolerance: float, K: int, end_fade: float | None = None):
         """Only ``Psi`` at ``X (N, n)``: :meth:`evaluate` without building its dict (the
         control loop's one point per call). Returns ``(psi (N, n) view, status)``."""
-        X, Kc, lay, F, B, chunks = self._prologue(X, t, K, True)
-        status = self._evaluate_batch(*self._field_args, X, t, tie_tolerance, Kc, 0.0, v_r, gain, kf, normalized,
-                                      reverse, saturate, _fade_arg(end_fade), F, B, chunks)
+        X, Kc, lay, F, B = self._prologue(X, t, K, True)
+        status = run_rows(self._evaluate_batch, (*self._field_args, X, t, tie_tolerance, Kc, 0.0, v_r, gain, kf,
+                                                 normalized, reverse, saturate, _fade_arg(end_fade), F, B),
+                          X.shape[0])
         return F[:, lay.psi], status
 
-
-_PARALLEL_MIN = 64  # = projection.PARALLEL_MIN_POINTS (checked by the tests); avoids a call below it
 
 
 def _fade_arg(end_fade):
@@ -411,7 +429,7 @@ def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
     :class:`~curvefield.curves.ParametricCurve`), whose refinement stays on numpy."""
     if not available():
         return None
-    from .projection import chunks_for, coarse_batch, expanded_terms
+    from .projection import coarse_batch, expanded_terms
 
     # The samples' terms are O(m) to make: memoized with the samples (a moving curve's
     # samples at one time are one array, asked for by every query at that time).
@@ -429,8 +447,8 @@ def coarse_candidates(curve, X, pts, margin: float, K: int, flat_tol: float):
     valid = np.zeros((N, K), dtype=bool)
     dmin, dmax = np.empty(N), np.empty(N)
     flat = np.empty(N, dtype=bool)
-    coarse_batch(X, pts, periods, centre, bT, bsq, bool(curve.closed), float(margin), float(flat_tol), idx, valid,
-                 dmin, dmax, flat, chunks_for(N) if N >= _PARALLEL_MIN else 0)
+    run_rows(coarse_batch, (X, pts, periods, centre, bT, bsq, bool(curve.closed), float(margin), float(flat_tol), idx,
+                            valid, dmin, dmax, flat), N)
     return idx, valid, dmin, dmax, flat
 
 
@@ -485,7 +503,7 @@ class OnePoint:
                 return None
         F = np.empty((1, self.WF))
         B = np.empty((1, self.WB), dtype=np.bool_)
-        if self.fn(*self.head, x.reshape(1, self.n), t, *self.tail, F, B, 0):
+        if self.fn(*self.head, x.reshape(1, self.n), t, *self.tail, F, B, 0, 1):
             return None
         return F[0, self.lo:self.hi].copy()
 

@@ -1,4 +1,21 @@
-"""numba's decorators, or stand-ins when numba is missing.
+"""numba's decorators, or stand-ins when numba is missing; how the kernels are compiled.
+
+How the compiled units are cut (what keeps a cold compile short and the kernels fast):
+
+- No function is inlined at numba's IR level (``inline="always"``): every inlined copy
+  is typed and lowered again, which made the first compile take minutes. LLVM still
+  inlines the small helpers where it pays.
+- The per-point functions (the closest point, the field's parts, the curves'
+  evaluators) are compiled without numba's runtime (``_nrt=False``, the modules'
+  ``_PURE`` options): they allocate nothing, so they need no reference counts, and a
+  call passing arrays then costs no atomic increments (with them, a point's dozens of
+  helper calls cost as much as its arithmetic). Only the batch entry points and the
+  per-call preparation allocate (scratch, the curve's samples at ``t``).
+- No ``parallel=True``: a batch is split into runs of rows over Python threads
+  (:mod:`.rows`); numba's parallel lowering cost ~20 s per entry point.
+- One specialization per entry point: the arguments have one type each (arrays
+  C-contiguous and writable, see ``kernel_array``; the index always passed, used or
+  not).
 
 The stand-ins keep the compiled modules importable without numba (pytest imports every
 module of the package to collect doctests); they are never used for computing, since
@@ -11,6 +28,8 @@ import hashlib
 import pathlib
 
 STAMP = "curvefield-kernels.stamp"
+#: The modules that define kernels (an edit to any other module keeps the cache).
+KERNEL_MODULES = ("_jit.py", "curves.py", "field.py", "program.py", "projection.py")
 
 
 def drop_stale_cache(folder: pathlib.Path | None = None) -> bool:
@@ -24,7 +43,8 @@ def drop_stale_cache(folder: pathlib.Path | None = None) -> bool:
     on the installed files) is left alone.
     """
     folder = pathlib.Path(__file__).parent if folder is None else folder
-    digest = hashlib.sha256(b"".join(f.read_bytes() for f in sorted(folder.glob("*.py")))).hexdigest()
+    sources = sorted(f for f in folder.glob("*.py") if f.name in KERNEL_MODULES)
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in sources)).hexdigest()
     cache = folder / "__pycache__"
     stamp = cache / STAMP
     try:
@@ -43,12 +63,8 @@ def drop_stale_cache(folder: pathlib.Path | None = None) -> bool:
 
 
 try:
-    from numba import get_num_threads, njit, prange
+    from numba import njit
 except ImportError:  # pragma: no cover - exercised only without numba
-    prange = range
-
-    def get_num_threads() -> int:
-        return 1
 
     def njit(*args, **kwargs):
         if len(args) == 1 and callable(args[0]) and not kwargs:
@@ -58,4 +74,4 @@ except ImportError:  # pragma: no cover - exercised only without numba
 else:
     drop_stale_cache()  # before any kernel loads its cache
 
-__all__ = ["njit", "prange", "get_num_threads", "drop_stale_cache"]
+__all__ = ["njit", "drop_stale_cache"]

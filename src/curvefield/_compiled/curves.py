@@ -56,9 +56,10 @@ KIND_CODES = {
 }
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+_PURE = dict(_OPTS, _nrt=False)  # a per-point function: no numba runtime (see _jit)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _spline(knots, coef, offset, closed, s, r, d1, d2):
     # SampledCurve's _Spline.evaluate for one s.
     if closed:
@@ -103,7 +104,7 @@ def _spline(knots, coef, offset, closed, s, r, d1, d2):
         d2[j] = 6.0 * c0 * dx + 2.0 * c1
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _formula(kind, params, s, tf, r, d1, d2):
     if kind == KIND_FIGURE_EIGHT:
         c1, c2, c3, h0 = params[0], params[1], params[2], params[3]
@@ -200,7 +201,7 @@ def time_factors(kind, params, t):
     return tf
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2):
     """``r(s, t)``, ``dr/ds`` and ``d2r/ds2`` into ``r``, ``d1``, ``d2`` (each ``(n,)``), with
     ``tf = time_factors(kind, params, t)``.
@@ -214,7 +215,7 @@ def evaluate(kind, params, knots, coef, offset, closed, s, tf, r, d1, d2):
         _formula(kind, params, s, tf, r, d1, d2)
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def velocity(kind, params, s, tf, out):
     """``dr/dt`` at fixed ``s`` into ``out (n,)`` (analytic; zero for static formulas)."""
     if kind == KIND_SADDLE:
@@ -268,7 +269,7 @@ def coarse_points(kind, params, knots, coef, offset, closed, grid, basis, tf, ou
             evaluate(kind, params, knots, coef, offset, closed, grid[k], tf, out[k], d1, d2)
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def wrap(v, period):
     """``v`` mapped to the nearest replica ``v - T round(v / T)`` (eq. 63); ``period <= 0`` or
     NaN: unchanged."""
@@ -277,7 +278,7 @@ def wrap(v, period):
     return v
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def difference_norm2(x, p, periods, periodic):
     """``|x - p|^2`` with the torus wrap."""
     acc = 0.0

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit, prange
+from ._jit import njit
 from .curves import evaluate, velocity
 from .projection import _STACK, REFINE_TOL, batch_setup, project_points, scratch
 
@@ -34,12 +34,13 @@ STATUS_FAST = 1  # some point has |Psi_T| >= v_r and on_fast_curve is 'raise'
 STATUS_DEGENERATE = 2  # some closest point has a vanishing tangent
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+_PURE = dict(_OPTS, _nrt=False)  # a per-point function: no numba runtime (see _jit)
 _TWO_OVER_PI = 2.0 / np.pi
 _END_FADE_FRACTION = 0.05  # = _ends.END_FADE_FRACTION (checked by the tests)
 _RUN = 64  # rows per call of project_points and field_rows in a batch
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _gain(code, kf, D):
     """``(G(D), H(D))``."""
     if code == GAIN_ARCTAN:
@@ -52,14 +53,14 @@ def _gain(code, kf, D):
     return g, kf / h
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _fade(u):
     """``_ends.fade`` for a scalar: ``u (2 - u)`` on ``[0, 1]``, 1 above."""
     u = min(max(u, 0.0), 1.0)
     return u * (2.0 - u)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _end_width(kind, params, knots, coef, offset, closed, s_end, tf, end_fade, L, work):
     """The zone's width in ``s`` at the end ``s_end`` (``_ends.fade_widths``); NaN where
     the tangent vanishes there. Uses rows 0-2 of ``work``."""
@@ -73,7 +74,7 @@ def _end_width(kind, params, knots, coef, offset, closed, s_end, tf, end_fade, L
     return width if math.isfinite(width) else math.nan
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _positive_root(a, b, c):
     """``field._positive_root`` for scalars."""
     root = math.sqrt(b * b + a * c)
@@ -86,7 +87,7 @@ def _positive_root(a, b, c):
     return 0.0
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, offset, closed, static,
                      s0, s1, scale, v_r, gain, kf, normalized, reverse, saturate, end_fade, work, out, o):
     """The field's parts at one point with closest point ``s``, ``D = Dvec``.
@@ -190,7 +191,7 @@ def components_point(x, tf, s, Dvec, at_endpoint, kind, params, knots, coef, off
     return dist, terminal, saturated, fast, degenerate
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
                normalized, reverse, saturate, end_fade, work, F, B):
     """The field's parts of rows ``lo:hi``, whose closest points are already in ``F, B``
@@ -215,32 +216,9 @@ def field_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset,
 
 
 @njit(**_OPTS)
-def _evaluate_rows(lo, hi, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
-                   periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                   indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate, end_fade, F, B):
-    """Rows ``lo:hi`` of a batch, with their own scratch; the coarse stage through the
-    index when ``indexed`` (as ``projection._project_rows``)."""
-    scr = scratch(grid.shape[0], K, X.shape[1])
-    work = scr[9]
-    index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
-    for a in range(lo, hi, _RUN):  # closest points, then the field, a run of rows at a time (in cache)
-        b = min(a + _RUN, hi)
-        if indexed:
-            project_points(a, b, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods,
-                           periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                           scr, F, B, index)
-        else:
-            project_points(a, b, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods,
-                           periodic, s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                           scr, F, B, None)
-        field_rows(a, b, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
-                   normalized, reverse, saturate, end_fade, work, F, B)
-
-
-@njit(parallel=True, **_OPTS)
 def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, grid, pts, periods,
                    s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K, tie_atol,
-                   v_r, gain, kf, normalized, reverse, saturate, end_fade, F, B, chunks):
+                   v_r, gain, kf, normalized, reverse, saturate, end_fade, F, B, lo, hi):
     """Closest points and the field's parts at ``X (N, n)``, in one call.
 
     The arguments up to ``tie_atol`` are those of
@@ -250,7 +228,7 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
     ``reverse``, ``saturate`` (``on_fast_curve == 'saturate'``) and ``end_fade`` (the
     field's, or ``-1`` for None). ``F (N, WF_field)``
     and ``B (N, WB_field)`` receive the rows of :func:`~curvefield._compiled.projection.layout`;
-    ``chunks`` as in ``project_batch``.
+    rows ``lo:hi`` as in ``project_batch``.
 
     Returns
     -------
@@ -259,24 +237,21 @@ def evaluate_batch(kind, closed, dynamic, static, params, knots, coef, offset, g
         ``saturate`` is False: the caller must raise) and ``STATUS_DEGENERATE`` (a
         vanishing tangent: the caller must raise).
     """
-    N = X.shape[0]
     periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq = batch_setup(
         kind, dynamic, closed, params, knots, coef, offset, grid, pts, periods, spacing, scale, centre, bT, bsq, caps,
         t)
-    if chunks <= 1:
-        for c in range(1):  # (an int64 c: the same specialization as below)
-            _evaluate_rows(c, N, X, tf, kind, closed, static, params, knots, coef, offset, grid, pts_t, periods,
-                           periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance,
-                           tie_atol, indexed, caps, ranges, step_s, v_r, gain, kf, normalized, reverse, saturate,
-                           end_fade, F, B)
-    else:
-        for c in prange(chunks):
-            _evaluate_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, static, params, knots,
-                           coef, offset, grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT,
-                           bsq, dynamic, K, tie_tolerance, tie_atol, indexed, caps, ranges, step_s, v_r, gain,
-                           kf, normalized, reverse, saturate, end_fade, F, B)
+    scr = scratch(grid.shape[0], K, X.shape[1])
+    work = scr[9]
+    index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
+    for a in range(lo, hi, _RUN):  # closest points, then the field, a run of rows at a time (in cache)
+        b = min(a + _RUN, hi)
+        project_points(a, b, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic, s0,
+                       s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance, tie_atol, scr, F, B, indexed,
+                       index)
+        field_rows(a, b, X, tf, kind, closed, static, params, knots, coef, offset, s0, s1, scale, K, v_r, gain, kf,
+                   normalized, reverse, saturate, end_fade, work, F, B)
     status = 0
-    for i in range(N):
+    for i in range(lo, hi):
         if B[i, 5 + K]:
             status |= STATUS_FAST
         if B[i, 6 + K]:

@@ -29,8 +29,11 @@ bits per register, 53 bits, exact). Registers are numbered by what they depend o
                            COARSE (the rest of r): one packed float per instruction
     outputs                4 n register numbers: r, r_s, r_ss, r_t of every coordinate
 
-The registers of one evaluation live on the stack (``STACK_REGISTERS`` of them; a
-longer program gets an array), so that a call allocates nothing.
+The registers of an evaluation are the time factors' array itself
+(:func:`program_time_factors` makes all ``nreg`` of them, the fixed ones filled): a
+point's evaluation writes only the registers from ``nf`` on, so it allocates nothing
+and the per-point functions need no numba runtime (``_jit.PURE``). Each compiled batch
+call makes its own array, so threads do not share it.
 
 Non-finite values are not an error the machine can raise: the first evaluation whose
 output is NaN or infinite sets ``params[H_FLAG] = 1`` (and it stays set), and the
@@ -46,18 +49,10 @@ import numpy as np
 
 from ._jit import njit
 
-try:
-    from numba import carray, types
-    from numba.core import cgutils
-    from numba.extending import intrinsic
-except ImportError:  # pragma: no cover - without numba no kernel is built (see _jit)
-    intrinsic = None
-
 __all__ = [
     "KIND_PROGRAM", "OPCODES", "UNARY", "HEADER", "H_N", "H_NREG", "H_FLAG", "H_NF", "H_NB", "H_NM", "H_CONST",
     "H_TIME", "H_GEOM", "H_VEL", "H_BASIS", "H_COARSE", "H_OUT", "SECTIONS", "program_time_factors",
     "program_evaluate", "program_velocity", "program_basis", "program_coarse", "pack", "MAX_REGISTERS",
-    "STACK_REGISTERS",
 ]
 
 KIND_PROGRAM = 6  # next to curves.KIND_* (0-5)
@@ -95,9 +90,9 @@ HEADER = 19
 SECTIONS = (("time", H_TIME), ("geom", H_GEOM), ("vel", H_VEL), ("basis", H_BASIS), ("coarse", H_COARSE))
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+_PURE = dict(_OPTS, _nrt=False)  # a per-point function: no numba runtime (see _jit)
 
 MAX_REGISTERS = 1 << 16  # a register number takes 16 bits of a packed instruction
-STACK_REGISTERS = 512  # registers of one evaluation on the stack (4 KiB)
 _BIG = 1.7976931348623157e308  # the largest float64: |v| <= _BIG exactly when v is finite
 
 
@@ -106,27 +101,7 @@ def pack(op: int, dst: int, a: int, b: int) -> float:
     return float(op | dst << 5 | a << 21 | b << 37)
 
 
-if intrinsic is not None:
-    @intrinsic
-    def _stack_buffer(typingctx, size):
-        """A pointer to ``size`` (a literal) float64 on the caller's stack."""
-        if not isinstance(size, types.IntegerLiteral):
-            return None
-        n = size.literal_value
-
-        def codegen(context, builder, signature, args):
-            return cgutils.alloca_once(builder, context.get_value_type(types.float64), size=n)
-
-        return types.CPointer(types.float64)(size), codegen
-else:  # pragma: no cover
-    def _stack_buffer(size):
-        raise ImportError("numba is needed to run a formula curve's program")
-
-    def carray(ptr, shape):
-        raise ImportError("numba is needed to run a formula curve's program")
-
-
-@njit(**_OPTS)
+@njit(**_PURE)
 def _apply(op, x, y):
     """``op(x, y)`` (``y`` unused by functions of one argument)."""
     if op == OP_MUL:
@@ -174,7 +149,7 @@ def _apply(op, x, y):
     return math.nan  # unreachable for an assembled program
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _run(params, slot, reg):
     """Run the section whose (offset, count) is at ``params[slot]`` on the registers ``reg``."""
     lo = int(params[slot])
@@ -185,9 +160,9 @@ def _run(params, slot, reg):
 
 @njit(**_OPTS)
 def program_time_factors(params, t):
-    """The fixed registers at ``t`` (``tf``, ``nf`` values; ``tf[0] = t``)."""
-    nf = int(params[H_NF])
-    tf = np.empty(nf)
+    """The registers at ``t``, ``(nreg,)``: the fixed ones (``nf``; ``tf[0] = t``) filled,
+    the others scratch for :func:`program_evaluate` and :func:`program_velocity`."""
+    tf = np.empty(int(params[H_NREG]))
     tf[0] = t
     c0 = int(params[H_CONST])
     for i in range(int(params[H_CONST + 1])):
@@ -196,7 +171,7 @@ def program_time_factors(params, t):
     return tf
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _load(params, s, tf, reg):
     """The fixed registers from ``tf`` and ``s`` into ``reg``."""
     nf = int(params[H_NF])
@@ -205,7 +180,7 @@ def _load(params, s, tf, reg):
     reg[nf] = s
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _geometry(params, reg, r, d1, d2):
     _run(params, H_GEOM, reg)
     n = r.shape[0]
@@ -223,18 +198,15 @@ def _geometry(params, reg, r, d1, d2):
         params[H_FLAG] = 1.0
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def program_evaluate(params, s, tf, r, d1, d2):
-    """``r``, ``dr/ds``, ``d2r/ds2`` at ``s`` into ``r, d1, d2 (n,)``, with ``tf`` at ``t``."""
-    if params[H_NREG] <= STACK_REGISTERS:
-        reg = carray(_stack_buffer(STACK_REGISTERS), (STACK_REGISTERS,))
-    else:
-        reg = np.empty(int(params[H_NREG]))
-    _load(params, s, tf, reg)
-    _geometry(params, reg, r, d1, d2)
+    """``r``, ``dr/ds``, ``d2r/ds2`` at ``s`` into ``r, d1, d2 (n,)``, with ``tf`` the
+    registers at ``t`` (:func:`program_time_factors`), whose scratch part it uses."""
+    tf[int(params[H_NF])] = s
+    _geometry(params, tf, r, d1, d2)
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _rate(params, reg, out):
     _run(params, H_VEL, reg)
     n = out.shape[0]
@@ -248,15 +220,11 @@ def _rate(params, reg, out):
         params[H_FLAG] = 1.0
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def program_velocity(params, s, tf, out):
-    """``dr/dt`` at fixed ``s`` into ``out (n,)``."""
-    if params[H_NREG] <= STACK_REGISTERS:
-        reg = carray(_stack_buffer(STACK_REGISTERS), (STACK_REGISTERS,))
-    else:
-        reg = np.empty(int(params[H_NREG]))
-    _load(params, s, tf, reg)
-    _rate(params, reg, out)
+    """``dr/dt`` at fixed ``s`` into ``out (n,)``; ``tf`` as in :func:`program_evaluate`."""
+    tf[int(params[H_NF])] = s
+    _rate(params, tf, out)
 
 
 @njit(**_OPTS)

@@ -42,10 +42,10 @@ import math
 
 import numpy as np
 
-from ._jit import get_num_threads, njit, prange
+from ._jit import njit
 from .curves import KIND_SADDLE, coarse_points, difference_norm2, evaluate, measure_coarse, time_factors, wrap
 
-__all__ = ["project_batch", "chunks_for", "layout", "build_index", "PARALLEL_MIN_POINTS", "INDEX_MIN_SAMPLES",
+__all__ = ["project_batch", "layout", "build_index", "INDEX_MIN_SAMPLES",
            "REFINE_TOL", "MAX_REFINE_ITER", "FLAT_TOL", "REPLICA_REACH"]
 
 # The numpy kernel's constants (curvefield.projection), repeated so that this module
@@ -57,12 +57,9 @@ MAX_WALK = 64  # projection.MAX_WALK
 FLAT_TOL = 1e-12
 REPLICA_REACH = 3.0  # projection.REPLICA_REACH
 
-#: Batches smaller than this run on the calling thread (no thread launch).
-PARALLEL_MIN_POINTS = 64
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
-# Small helpers of the per-sample loops are inlined at numba's IR level ("always"): as
-# calls, their array arguments cost ~10x the arithmetic.
+_PURE = dict(_OPTS, _nrt=False)  # a per-point function: no numba runtime (see _jit)
 
 
 def layout(n: int, K: int) -> dict:
@@ -218,7 +215,7 @@ def _saddle_coarse(params, basis, tf, closed, pts_t):
     return spacing, max(scale, spacing), pT
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2):
     """Squared distances from ``x`` to all coarse samples into ``d2 (m,)``, as numpy's
     ``_squared_distances`` (expanded about the samples' mean on R^n, wrapped plain
@@ -290,7 +287,7 @@ def coarse_distances(x, pts, periods, periodic, centre, bT, bsq, direct, xa, d2)
 # Refinement
 # --------------------------------------------------------------------------------------
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1, d2):
     """``g(s) = -D(s)^T r'(s)`` (eq. 12), ``D`` on a torus the representative nearest
     ``ref`` (zeros: the nearest replica; ``projection.difference_near``)."""
@@ -304,7 +301,7 @@ def _g(x, s, tf, kind, params, knots, coef, offset, closed, periods, periodic, r
     return -acc
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed, periods, periodic, ref, r, d1,
             d2, s0, s1):
     """``projection.refine`` for one bracket ``[a, b]`` with ``g(a) = ga``, ``g(b) = gb``,
@@ -363,7 +360,7 @@ def _refine(x, tf, a, b, ga, gb, tol, kind, params, knots, coef, offset, closed,
     return min(max(c, a), b)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _insert_sorted(dq, sq, e, count, cd, cs, perm):
     """Stable insertion of candidate ``e`` (distance ``dq``, parameter ``sq``) into the
     ``count`` sorted entries of ``cd, cs, perm`` (after those as close: numpy's stable sort)."""
@@ -378,7 +375,7 @@ def _insert_sorted(dq, sq, e, count, cd, cs, perm):
     perm[pos] = e
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _separate(cD, a, b, sa, sb, spacing, step_s, closed, L):
     """``projection._separate`` for candidates ``a`` and ``b`` (rows of ``cD``): their
     closest points ``x - D`` more than ``spacing`` apart in R^n, or far in ``s``."""
@@ -394,7 +391,7 @@ def _separate(cD, a, b, sa, sb, spacing, step_s, closed, L):
     return ds > 2.0 * step_s
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _largest_step(grid):
     """``max(diff(grid))``."""
     step = 0.0
@@ -403,7 +400,7 @@ def _largest_step(grid):
     return step
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _wrap_s(s, s0, s1, closed):
     """``Curve.wrap_s`` for one parameter."""
     if closed:
@@ -500,7 +497,7 @@ def build_index(bT, bsq, leaf: int = INDEX_LEAF):
     return caps, ranges
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _expanded_d2(asq, xa, bT, bsq, k):
     """The coarse stage's squared distance to sample ``k``: the expression of
     :func:`coarse_distances` (expanded form, R^n) for one sample, bit for bit."""
@@ -517,7 +514,7 @@ def _expanded_d2(asq, xa, bT, bsq, k):
     return v if v > 0.0 else 0.0
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _is_local_min(d2, k, m, closed, v):
     """The scan's discrete local-minimum rule at sample ``k`` (``v = d2[k]``): strictly
     below the left neighbour, not above the right one (cyclic when ``closed``)."""
@@ -532,7 +529,7 @@ def _is_local_min(d2, k, m, closed, v):
     return v < d2[k - 1] and v <= d2[k + 1]
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _keep_smallest(v, k, nc, K, cd2, cidx):
     """The scan's stable insertion of candidate ``(v, k)`` into the ``K`` smallest by
     ``(d2, index)`` (``k`` arriving in increasing order); returns the new count."""
@@ -550,7 +547,7 @@ def _keep_smallest(v, k, nc, K, cd2, cidx):
     return nc + 1 if nc < K else nc
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _chord2(xa, caps, node):
     """The squared distance from ``a`` to the node's chord (the capsule's axis)."""
     n = xa.shape[0]
@@ -567,7 +564,7 @@ def _chord2(xa, caps, node):
     return acc
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _ends2(xa, caps, node):
     """The squared distance from ``a`` to the farther end of the node's chord."""
     n = xa.shape[0]
@@ -581,7 +578,7 @@ def _ends2(xa, caps, node):
     return max(ap, aq)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _reach(v2, slack, sq_err):
     """The distance ``T`` such that a node whose capsule is farther than ``T`` (chord
     distance less radius ``> T``) holds no sample with expanded distance ``<= v2``.
@@ -589,14 +586,14 @@ def _reach(v2, slack, sq_err):
     return math.sqrt(v2 + sq_err) + slack
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _beyond(acc, rho, T):
     """Whether a capsule of chord distance ``sqrt(acc)`` and radius ``rho`` is farther than ``T``."""
     u = T + rho
     return acc > u * u
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound):
     """The smallest :func:`_expanded_d2` over all samples (branch and bound, nearer chord
     first). Exact: a node is skipped only when every sample in it is above the best."""
@@ -645,7 +642,7 @@ def _index_nearest(xa, asq, slack, sq_err, bT, bsq, caps, ranges, stack, bound):
     return best
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, margin, flat_tol, K,
                     d2buf, near, cidx, cd2, stack):
     """The scan's candidates and near samples (:func:`project_points`), through the index:
@@ -712,7 +709,7 @@ def _coarse_indexed(closed, bT, bsq, caps, ranges, lo2, xa, asq, slack, sq_err, 
 _PROBES = 8
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def _index_exceeds(xa, asq, slack, sq_err, err, level, bT, bsq, caps, ranges, stack):
     """Whether some sample has ``sqrt(_expanded_d2) > level``: i.e. the coarse stage's
     ``dmax <= level`` is False. A few probes first (a closed curve nearly always has a
@@ -760,7 +757,7 @@ def _index_exceeds(xa, asq, slack, sq_err, err, level, bT, bsq, caps, ranges, st
 # One point
 # --------------------------------------------------------------------------------------
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin, flat_tol, K, xa, d2buf, near,
                  cidx, cd2):
     """The coarse stage by a full scan (numpy's ``_candidates`` for one point).
@@ -801,7 +798,7 @@ def _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, mar
     return lo2, nc, nn, math.sqrt(hi2)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_PURE)
 def _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol):
     """numpy's ``_flat_minimum`` for one point: three or more of the samples ``near[:nn]``
     within ``flat_tol`` of the nearest, by exact distances."""
@@ -818,19 +815,17 @@ def _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol):
     return count >= 3
 
 
-@njit(**_OPTS)
+@njit(**_PURE)
 def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts, periods, periodic,
                    s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                   scr, F, B, index):
+                   scr, F, B, indexed, index):
     """Closest points of the rows ``lo:hi`` of ``X``: for each query ``x = X[i] (n,)``, the
     rows ``F[i]`` and ``B[i]`` (see :func:`layout`).
 
-    The loop over points is here, and everything a point calls is inlined into it: a call
-    of a compiled function counts a reference to each of its array arguments (an atomic
-    increment and decrement each), and when every point was a call of this function and
-    of its stages (about 60 references a point) they took a quarter of the letter U's
-    time per point. (The function itself is not inlined into its callers: a body this
-    large made LLVM's compilation five times longer.)
+    The loop over points is here. This function and everything it calls are compiled
+    without numba's runtime (see ``_jit``): the many calls a point makes pass arrays
+    without counting references (atomic increments that otherwise cost as much as the
+    arithmetic, and more when two threads share an array).
 
     ``tf`` are the curve's time factors (``curves.time_factors``), ``direct`` as in
     :func:`coarse_distances` (True for a time-varying formula). ``K`` is the number of
@@ -838,15 +833,13 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
     :func:`scratch`: ``d2buf (m,)``, ``near (m,)`` int64, ``cidx (K,)`` int64,
     ``cd2, cs, cd (K,)``, ``perm (K,)`` int64, ``cD, cR (K, n)``, ``work (4, n)``.
 
-    ``index``: None, the coarse stage scans all ``m`` samples. Or, for a static
-    curve on R^n only (``periodic`` and ``direct`` False), the tuple
-    ``(caps, ranges, step_s, stack, bound)``: :func:`build_index` of ``bT, bsq``, the
-    largest grid interval ``max(diff(grid))``, and int64 / float64 scratch of ``_STACK``
-    entries; the coarse stage then goes through the index, with the same values,
-    candidates and flags as the scan, bit for bit (see the notes). numba prunes the
-    branches on ``index is None`` at compile time: the scanning specialization is the
-    plain scan (``project_batch`` and ``field.evaluate_batch`` call either, by the kernel's
-    ``indexed``).
+    ``indexed``: False, the coarse stage scans all ``m`` samples. True (for a static
+    curve on R^n only: ``periodic`` and ``direct`` False) it goes through the index,
+    ``index = (caps, ranges, step_s, stack, bound)``: :func:`build_index` of ``bT, bsq``,
+    the largest grid interval ``max(diff(grid))``, and int64 / float64 scratch of
+    ``_STACK`` entries; the same values, candidates and flags as the scan, bit for bit
+    (see the notes). ``index`` is always passed (empty arrays when unused), so that the
+    function has one specialization.
 
     Notes
     -----
@@ -891,20 +884,21 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
     # rows with room for the candidates' distance vectors (see layout)
     o = 2 + 2 * n + 2 * K
     with_vectors = F.shape[1] == o + K * n or F.shape[1] == o + 5 * n + 1 + K * n
+    caps, ranges, index_step, stack, bound = index
+    xa = work[0]
 
     for i in range(lo, hi):  # the loop is here: a call counts a reference to each array argument
         x = X[i]
         frow = F[i]
         brow = B[i]
-        if index is None:
+        dmax = asq = slack = sq_err = err = 0.0
+        if not indexed:
             step_s = -1.0  # the largest grid interval, measured only when a tie needs it
             lo2, nc, nn, dmax = _scan_coarse(x, pts, periods, periodic, centre, bT, bsq, direct, closed, margin,
-                                             flat_tol, K, work[0], d2buf, near, cidx, cd2)
+                                             flat_tol, K, xa, d2buf, near, cidx, cd2)
         else:
             # ----- coarse stage through the index (see the notes): the same nc, nn, cidx, near -----
-            caps, ranges, step_s, stack, bound = index
-            xa = work[0]
-            asq = 0.0
+            step_s = index_step
             for j in range(n):  # as coarse_distances
                 v = x[j] - centre[j]
                 xa[j] = v
@@ -1061,7 +1055,7 @@ def project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, gri
                 tq = _separate(cD, perm[q], b0, cs[q], cs[0], spacing, step_s, closed, L)
             brow[3 + q] = tq
             any_tied = any_tied or tq
-        if index is None:
+        if not indexed:
             continuum = (closed and dmax <= level_tie) or flat
         else:  # the same test: dmax <= level_tie unless some sample is beyond
             continuum = flat or (closed and not _index_exceeds(xa, asq, slack, sq_err, err, level_tie, bT, bsq, caps,
@@ -1100,24 +1094,7 @@ def scratch(m, K, n):
             ib[m + K:m + K + K2], cD, cR, work, cS, ib[m + K + K2:m + 2 * K + K2], ib[m + 2 * K + K2:m + 3 * K + K2])
 
 
-@njit(**_OPTS)
-def _project_rows(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                  s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol, indexed, caps,
-                  ranges, step_s, F, B):
-    """Rows ``lo:hi`` of a batch, with their own scratch."""
-    scr = scratch(grid.shape[0], K, X.shape[1])
-    if indexed:
-        index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
-        project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                       s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                       scr, F, B, index)
-        return
-    project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                   s0, s1, spacing, scale, centre, bT, bsq, direct, K, tie_tolerance, tie_atol,
-                   scr, F, B, None)
-
-
-@njit(**_OPTS)
+@njit(**_PURE)
 def is_periodic(periods):
     """Whether any coordinate wraps (a period > 0)."""
     for j in range(periods.shape[0]):
@@ -1140,10 +1117,10 @@ def batch_setup(kind, dynamic, closed, params, knots, coef, offset, grid, pts, p
     return periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq
 
 
-@njit(parallel=True, **_OPTS)
+@njit(**_OPTS)
 def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts, periods,
                   s0, s1, spacing, scale, centre, bT, bsq, caps, ranges, step_s, X, t, tie_tolerance, K,
-                  tie_atol, F, B, chunks):
+                  tie_atol, F, B, lo, hi):
     """Closest points of ``X (N, n)`` on a curve at time ``t`` (the numpy ``project``).
 
     Parameters
@@ -1179,25 +1156,18 @@ def project_batch(kind, closed, dynamic, params, knots, coef, offset, grid, pts,
     F : float64 (N, WF), B : bool (N, WB)
         Outputs, rows per point, columns as in :func:`layout` (``WF >= WF_project``,
         ``WB >= WB_project``).
-    chunks : int
-        ``0``: run on the calling thread (no thread launch: single points and small
-        batches). ``> 0``: split the rows into that many chunks run by ``prange``
-        (see :func:`chunks_for`).
+    lo, hi : int
+        The rows of ``X`` to compute, ``lo:hi`` (a batch is split into runs of rows over
+        threads by :func:`curvefield._compiled.rows.run_rows`; every row is independent).
     """
-    N = X.shape[0]
     periodic, indexed, tf, pts_t, spacing, scale, centre, bT, bsq = batch_setup(
         kind, dynamic, closed, params, knots, coef, offset, grid, pts, periods, spacing, scale, centre, bT, bsq, caps,
         t)
-    if chunks <= 1:
-        for c in range(1):  # (an int64 c: the same specialization as below)
-            _project_rows(c, N, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
-                          s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance, tie_atol, indexed,
-                          caps, ranges, step_s, F, B)
-        return
-    for c in prange(chunks):
-        _project_rows(c * N // chunks, (c + 1) * N // chunks, X, tf, kind, closed, params, knots, coef, offset,
-                      grid, pts_t, periods, periodic, s0, s1, spacing, scale, centre, bT, bsq, dynamic, K,
-                      tie_tolerance, tie_atol, indexed, caps, ranges, step_s, F, B)
+    scr = scratch(grid.shape[0], K, X.shape[1])
+    index = (caps, ranges, step_s, np.empty(_STACK, dtype=np.int64), np.empty(_STACK))
+    project_points(lo, hi, X, tf, kind, closed, params, knots, coef, offset, grid, pts_t, periods, periodic,
+                   s0, s1, spacing, scale, centre, bT, bsq, dynamic, K, tie_tolerance, tie_atol,
+                   scr, F, B, indexed, index)
 
 
 @njit(**_OPTS)
@@ -1223,31 +1193,15 @@ def _coarse_rows(lo, hi, X, pts, periods, periodic, centre, bT, bsq, closed, mar
         flat[i] = _flat_minimum(x, pts, periods, periodic, near, nn, flat_tol)
 
 
-@njit(parallel=True, **_OPTS)
-def coarse_batch(X, pts, periods, centre, bT, bsq, closed, margin, flat_tol, idx, valid, dmin, dmax, flat, chunks):
+@njit(**_OPTS)
+def coarse_batch(X, pts, periods, centre, bT, bsq, closed, margin, flat_tol, idx, valid, dmin, dmax, flat, lo, hi):
     """The coarse stage of any curve from its samples ``pts (m, n)``: numpy's
     ``projection._candidates`` compiled, for curves whose refinement stays in Python.
 
     ``centre, bT, bsq``: :func:`expanded_terms` of ``pts``. Outputs (``idx, valid``
     zero-filled ``(N, K)``; ``dmin, dmax, flat (N,)``) as ``_candidates`` returns them;
-    ``chunks`` as in :func:`project_batch`.
+    rows ``lo:hi`` as in :func:`project_batch`.
     """
-    N = X.shape[0]
     periodic = is_periodic(periods)
-    if chunks <= 1:
-        for c in range(1):  # (an int64 c: the same specialization as below)
-            _coarse_rows(c, N, X, pts, periods, periodic, centre, bT, bsq, closed, margin, flat_tol, idx, valid,
-                         dmin, dmax, flat)
-        return
-    for c in prange(chunks):
-        _coarse_rows(c * N // chunks, (c + 1) * N // chunks, X, pts, periods, periodic, centre, bT, bsq, closed,
-                     margin, flat_tol, idx, valid, dmin, dmax, flat)
-
-
-def chunks_for(N: int) -> int:
-    """The ``chunks`` argument for a batch of ``N`` points: 0 below ``PARALLEL_MIN_POINTS``
-    points or with one thread, else ``min(N, 8 threads)`` (load balance)."""
-    if N < PARALLEL_MIN_POINTS:
-        return 0
-    threads = get_num_threads()
-    return 0 if threads <= 1 else min(N, 8 * threads)
+    _coarse_rows(lo, hi, X, pts, periods, periodic, centre, bT, bsq, closed, margin, flat_tol, idx, valid, dmin,
+                 dmax, flat)
