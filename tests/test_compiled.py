@@ -427,11 +427,13 @@ def test_fast_curve_raises_like_numpy_and_saturates_like_numpy():
     raising = VectorField(curve, 0.5, ArctanGain(1.0))
     with pytest.raises(AssumptionError) as np_err:
         _numpy_sample(raising, X, 3.0)
+    assert _compiled.evaluate(raising, X, 3.0) is None  # the compiled engine hands the raise to numpy
     with pytest.raises(AssumptionError) as c_err:
-        _compiled.evaluate(raising, X, 3.0)
+        raising._sample(X, 3.0, None)
     assert str(c_err.value) == str(np_err.value)
     saturating = VectorField(curve, 0.5, ArctanGain(1.0), on_fast_curve="saturate")
     got = _compiled.evaluate(saturating, X, 3.0)
+    assert got is not None
     ref = _numpy_sample(saturating, X, 3.0)
     assert ref["saturated"].any() and not ref["saturated"].all()
     assert_components_equal(got, ref, 0.5, ~ref["ambiguous"])
@@ -599,3 +601,21 @@ def test_set_threads_rejects_bad_counts():
             rows.set_threads(bad)
     with spread_over(1):
         assert rows.threads() == 1 and rows.runs_for(10**6) == 1
+
+
+def test_the_compiled_engine_does_not_import_the_modules_that_choose_it():
+    """No circle: projection.py and field.py choose the engine and call it; the compiled
+    engine imports the curves, the gains and itself, never them back."""
+    import ast
+
+    folder = pathlib.Path(_compiled.__file__).parent
+    for path in folder.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                top = (node.module or "").split(".")[0]
+                names = {a.name for a in node.names}
+                assert top not in ("projection", "field", "_one_point", "guidance"), (path.name, node.module)
+                assert not (node.module is None and names & {"projection", "field"}), (path.name, names)
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    assert a.name not in ("curvefield.projection", "curvefield.field"), (path.name, a.name)

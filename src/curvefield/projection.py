@@ -38,6 +38,8 @@ from numpy.typing import ArrayLike
 from . import _compiled
 from ._validate import as_int, as_nonnegative, as_points, as_time
 from .curves.base import Curve, wrap_difference
+from .curves.coarse import coarse_geometry as _coarse_geometry
+from .curves.coarse import measure_coarse as _measure_coarse
 
 __all__ = ["Projection", "closest_point"]
 
@@ -136,46 +138,6 @@ def closest_point(curve: Curve, x: ArrayLike, t: float = 0.0, *, tie_tolerance: 
 # --------------------------------------------------------------------------------------
 # Kernels: X (N, n) float64, t float. No validation.
 # --------------------------------------------------------------------------------------
-
-def _coarse_geometry(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """Coarse samples, their spacing, and the scale used by tolerances.
-
-    Memoized on static curves (a pure cache: the value never changes), and for the
-    last time asked on moving ones.
-    """
-    if curve.is_static:
-        memo = curve.__dict__.get("_coarse_geometry_memo")
-        if memo is None:
-            memo = _measure_coarse(curve, t)
-            curve.__dict__["_coarse_geometry_memo"] = memo
-        return memo
-    # A moving curve: one query asks for the same time several times (projection,
-    # tangent check, ties); keep the last time's value (a pure cache, no reference cycle).
-    last = curve.__dict__.get("_coarse_geometry_last")
-    if last is not None and last[0] == t:
-        return last[1]
-    memo = _measure_coarse(curve, t)
-    curve.__dict__["_coarse_geometry_last"] = (t, memo)
-    return memo
-
-
-def _measure_coarse(curve: Curve, t: float) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """The coarse samples, the largest step between them and the curve's size: the largest
-    extent along an axis, on a torus of the samples joined through the nearest replicas
-    (a curve given in wrapped coordinates across a seam is as small as it is)."""
-    grid, pts = curve._coarse(t)
-    if curve.closed:
-        steps = curve.difference(np.roll(pts, -1, axis=0), pts)
-    else:
-        steps = curve.difference(pts[1:], pts[:-1])
-    spacing = float(np.max(np.linalg.norm(steps, axis=-1)))
-    if curve.periods is None:
-        path = pts
-    else:
-        path = pts[0] + np.concatenate([np.zeros((1, curve.dim)), np.cumsum(steps[: pts.shape[0] - 1], axis=0)])
-    scale = float(np.max(np.ptp(path, axis=0)))
-    return grid, pts, spacing, max(scale, spacing)
-
 
 def _squared_distances(curve: Curve, X: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """``|x_i - p_k|^2`` for a chunk of queries ``(c, n)`` and samples ``(m, n)``."""
@@ -382,7 +344,9 @@ def project(curve: Curve, X: np.ndarray, t: float, tie_tolerance: float = 1e-8, 
     """
     kernel = _compiled.kernel_for(curve, t)
     if kernel is not None:
-        return kernel.project(X, t, tie_tolerance, K, tie_atol)
+        out = kernel.project(X, t, tie_tolerance, K, tie_atol)
+        if out is not None:  # None: the kernel hands the query to numpy (a formula out of its domain)
+            return out
     return project_numpy(curve, X, t, tie_tolerance, K, tie_atol, compiled_coarse=True)
 
 

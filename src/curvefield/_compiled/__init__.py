@@ -347,7 +347,7 @@ def _periods_array(curve):
 
 def _sampled_kernel(curve, t, index=None):
     """The kernel of a SampledCurve at ``t``; ``index`` as in :class:`Kernel` (None: by ``m``)."""
-    from ..projection import _coarse_geometry
+    from ..curves.coarse import coarse_geometry as _coarse_geometry
 
     spline, grid, coarse = curve._geometry(t)
     periods = _periods_array(curve)
@@ -366,7 +366,7 @@ def _sampled_kernel(curve, t, index=None):
 
 def _formula_kernel(curve, t, spec, index=None):
     """The kernel of a library formula; ``index`` as in :class:`Kernel` (None: by ``m``)."""
-    from ..projection import _coarse_geometry
+    from ..curves.coarse import coarse_geometry as _coarse_geometry
     from .curves import KIND_CODES, KIND_SADDLE
 
     name, params = spec
@@ -556,12 +556,9 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
         projection's), plus the six above when ``with_candidates``. Arrays of shape
         ``(N,)`` or ``(N, n)`` (views of two row buffers). None when the curve, the gain
         (not exactly ArctanGain/RationalGain) or the feedforward mode ('resolve' on a
-        moving curve) is not supported: use the numpy path.
-
-    Raises
-    ------
-    AssumptionError, DegenerateCurveError
-        Exactly as the numpy path (which is re-run on the compiled closest points to raise).
+        moving curve) is not supported, and where the numpy path must decide (it raises
+        :class:`~curvefield.AssumptionError` or :class:`~curvefield.DegenerateCurveError`
+        there): use the numpy path. Never raises those itself.
     """
     found = _field_kernel(field, t)
     if found is None:
@@ -571,12 +568,9 @@ def evaluate(field, X, t: float, *, with_candidates: bool = False, tie_atol: flo
     out, status = k.evaluate(X, t, field.v_r, code, gain.kf, field.normalized, field.reverse,
                              field.on_fast_curve == "saturate", field.tie_tolerance, field.max_candidates,
                              tie_atol, with_candidates, field.end_fade)
-    if out is None:  # the kernel hands this query to the numpy path (formulas.ProgramKernel)
+    if out is None or status:
+        # A program met a non-finite value (formulas.ProgramKernel), or some point has to
+        # raise (Assumption 3, a vanishing tangent): the numpy engine decides, and raises
+        # with its full message.
         return None
-    if status:
-        # The numpy kernel raises with its full message (degenerate tangent first); if it
-        # does not (a borderline case decided the other way by round-off), its values stand.
-        ends = k.project(X, t, field.tie_tolerance, field.max_candidates, tie_atol)["at_endpoint"]
-        out.update(field._components(np.ascontiguousarray(X, dtype=np.float64), t, out["s"],
-                                     out["distance_vector"], ends))
     return out

@@ -12,8 +12,6 @@ per curve on the coarse grid. :func:`program_kernel` builds the
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 
 from . import Kernel, _periods_array
@@ -354,13 +352,13 @@ class ProgramKernel(Kernel):
 
     The machine cannot raise: when an output was NaN or infinite it sets a flag in its
     ``params`` (see :mod:`.program`). The flag stays set, and from then on, as for the
-    call that set it, :meth:`project` returns the numpy projection and :meth:`evaluate`
-    returns ``(None, status)``, which sends the field to the numpy path: that path
+    call that set it, :meth:`project` returns None and :meth:`evaluate` returns
+    ``(None, status)``, which send the query to the numpy path: that path
     raises :class:`~curvefield.CurveEvaluationError` where the formula is not finite,
     and gives the numpy values where it is (a derivative the numpy path did not need).
     """
 
-    __slots__ = ("_curve",)
+    __slots__ = ()
 
     @property
     def failed(self) -> bool:
@@ -372,9 +370,7 @@ class ProgramKernel(Kernel):
             out = super().project(X, t, *args, **kwargs)
             if not self.failed:
                 return out
-        from ..projection import project_numpy
-
-        return project_numpy(self._curve(), np.ascontiguousarray(X, dtype=np.float64), t, *args, **kwargs)
+        return None  # the numpy engine answers (curvefield.projection.project)
 
     def evaluate(self, *args, **kwargs):
         if not self.failed:
@@ -397,7 +393,7 @@ STATUS_NUMPY = 1 << 8  # a status bit: the numpy path must decide
 def program_kernel(curve, t, index=None):
     """The :class:`ProgramKernel` of a FormulaCurve, or None if it cannot be assembled."""
     from ..curves.formula import _symbols
-    from ..projection import _coarse_geometry
+    from ..curves.coarse import coarse_geometry as _coarse_geometry
     from .program import program_basis
 
     s_sym, t_sym = _symbols()
@@ -417,5 +413,4 @@ def program_kernel(curve, t, index=None):
                       params=params, knots=np.zeros(0), coef=np.zeros((4, 0, curve.dim)), offset=np.zeros(curve.dim),
                       grid=grid, pts=pts, periods=_periods_array(curve), s_range=curve.s_range, spacing=spacing,
                       scale=scale, t=None, supports_field=True, index=index)
-    k._curve = weakref.ref(curve)
     return k
