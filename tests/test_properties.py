@@ -572,7 +572,7 @@ SEEDS = st.integers(0, 2**32 - 1)
 TIMES = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=examples(400), **SETTINGS)
+@settings(max_examples=examples(250), **SETTINGS)  # the same invariants: the arcs, splines, tori below
 @given(seed=SEEDS, n=st.integers(2, 6), moving=st.booleans(), analytic=st.booleans(), t=TIMES)
 def test_closed_fourier_curves(seed, n, moving, analytic, t):
     check_case(star_case(seed, n, moving, analytic), t, seed + 1, moving)

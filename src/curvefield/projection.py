@@ -39,7 +39,6 @@ from . import _compiled
 from ._validate import as_int, as_nonnegative, as_points, as_time
 from .curves.base import Curve, wrap_difference
 from .curves.coarse import coarse_geometry as _coarse_geometry
-from .curves.coarse import measure_coarse as _measure_coarse
 
 __all__ = ["Projection", "closest_point"]
 

@@ -392,8 +392,8 @@ STATUS_NUMPY = 1 << 8  # a status bit: the numpy path must decide
 
 def program_kernel(curve, t, index=None):
     """The :class:`ProgramKernel` of a FormulaCurve, or None if it cannot be assembled."""
-    from ..curves.formula import _symbols
     from ..curves.coarse import coarse_geometry as _coarse_geometry
+    from ..curves.formula import _symbols
     from .program import program_basis
 
     s_sym, t_sym = _symbols()
