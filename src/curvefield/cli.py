@@ -30,6 +30,7 @@ examples:
   curvefield bench                                the speed table: ours, the targets, the paper's algorithm, UAIBot
   curvefield bench --quick --json bench.json      reduced sizes (seconds), and the numbers as JSON
   curvefield sweep examples/sweep_prop3.yaml --quick   Prop. 3 on many perturbed runs, on Dask
+  curvefield ros2 letter:U --odom /odom --cmd /cmd_vel   a ROS 2 guidance node on the letter U
   curvefield compile                              build every compiled kernel now (a Docker image, a robot)
 """
 
@@ -72,7 +73,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``curvefield`` (its subcommands: ``reproduce``, ``bench``, ``sweep``,
-    ``field``, ``simulate``, ``compile``)."""
+    ``field``, ``simulate``, ``ros2``, ``compile``)."""
     from . import __version__, bench, commands, sweep
 
     parser = _Parser(prog="curvefield", description="Constructive time-varying vector fields (Rezende, Goncalves, "
@@ -114,6 +115,13 @@ def build_parser() -> argparse.ArgumentParser:
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     commands.add_simulate_arguments(sim)
     sim.set_defaults(handler=_simulate, parser=sim)
+    from .integrations.ros2 import command as ros2_command
+
+    ros = sub.add_parser("ros2", help="a ROS 2 guidance node: the robot's pose in, the field's command out",
+                         description=ros2_command.HELP, epilog=ros2_command.EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    ros2_command.add_ros2_arguments(ros)
+    ros.set_defaults(handler=_ros2, parser=ros)
     cmp = sub.add_parser("compile", help="build every compiled kernel ahead of time (a Docker image, a robot)",
                          description=_COMPILE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     cmp.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -265,3 +273,9 @@ def _simulate(args, argv) -> int:
     from . import commands
 
     return commands.run_simulate(args)
+
+
+def _ros2(args, argv) -> int:
+    from .integrations.ros2 import command
+
+    return command.run_ros2(args)
