@@ -37,6 +37,7 @@ nav:
       - Curves without code: formulas.md
       - Sweeps on Dask: sweeps.md
       - RotorPy cross-check: rotorpy.md
+      - ROS 2: ros2.md
       - Command line: cli.md
   - Speed: speed.md
   - Gallery: gallery.md

@@ -12,6 +12,7 @@ import math
 import signal
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -27,6 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ...analysis import local_speed, ultimate_bound
+from ...curves.base import Curve
 from ...errors import AssumptionError
 from ...field import VectorField
 from ...gains import ArctanGain, RationalGain
@@ -51,7 +53,7 @@ class NodeConfig:
     ``delta_u`` None means no tube in ``~/state``; ``duration`` None means until a signal.
     """
 
-    curve: object
+    curve: Curve
     v_r: float = 1.0
     kf: float = 1.0
     gain: str = "arctan"
@@ -108,7 +110,7 @@ class GuidanceNode(Node):
         self._n_latency = 0
         self._last_input: float | None = None  # monotonic time of the last good input
         self._zeroed = True  # the watchdog's zero command went out (or nothing was commanded yet)
-        self._latest = None  # (position, theta, t_received) for --rate
+        self._latest: tuple[np.ndarray, float, float] | None = None  # (position, theta, received) for --rate
         self._warned: dict[str, float] = {}
 
         self._publish_path()
@@ -146,7 +148,7 @@ class GuidanceNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
 
     def _on_parameters(self, params) -> SetParametersResult:
-        changes = {}
+        changes: dict[str, Any] = {}
         try:
             for p in params:
                 if p.name in ("v_r", "kf"):

@@ -131,7 +131,7 @@ class RobotSim(Node):
             dt = min(now - self._t, _MAX_STEP)
             self._t = now
             if self.robot == "unicycle":
-                self._x = np.array(unicycle_step(*self._x, self._u[0], self._u[1], dt))
+                self._x = np.array(unicycle_step(self._x[0], self._x[1], self._x[2], self._u[0], self._u[1], dt))
             else:
                 self._x = self._x + dt * self._u
             x = self._x.copy()
