@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 rclpy = pytest.importorskip("rclpy", reason="the ros2 extra is not installed")
 
@@ -83,24 +84,29 @@ class Graph:
 
         self.env, context, self.executor = ros_env
         self.tmp = tmp_path
-        self.sim = RobotSim(robot, x0, context=context, **sim)
+        # robot None: no simulated robot, the test feeds the node and reads its commands through the probe
+        self.sim = None if robot is None else RobotSim(robot, x0, context=context, **sim)
         self.probe = Node("probe", context=context)
         self.states: list[list[float]] = []
         self.probe.create_subscription(Float64MultiArray, f"/{NODE_NAME}/state",
                                        lambda m: self.states.append(list(m.data)), 10)
-        self.executor.add_node(self.sim)
-        self.executor.add_node(self.probe)
+        for node in (self.sim, self.probe):
+            if node is not None:
+                self.executor.add_node(node)
         self.proc = None
         self.log = None
 
-    def start(self, *args) -> float:
-        """Start ``curvefield ros2 *args``; return the seconds until the robot's first command."""
-        n0 = len(self.sim.commands)
+    def start(self, *args, ready=None) -> float:
+        """Start ``curvefield ros2 *args``; return the seconds until ``ready()`` (default: the robot's
+        first command)."""
+        if ready is None:
+            n0 = len(self.sim.commands)
+            ready = lambda: len(self.sim.commands) > n0  # noqa: E731
         self.log = self.tmp / f"node{time.monotonic_ns()}.log"
         t0 = time.monotonic()
         self.proc = subprocess.Popen([sys.executable, "-m", "curvefield", "ros2", *args], env=self.env,
                                      stdout=subprocess.DEVNULL, stderr=self.log.open("w"))
-        ok = wait_until(lambda: len(self.sim.commands) > n0 or self.proc.poll() is not None, STARTUP)
+        ok = wait_until(lambda: ready() or self.proc.poll() is not None, STARTUP)
         assert ok and self.proc.poll() is None, f"the node did not command:\n{self.text()}"
         return time.monotonic() - t0
 
@@ -119,8 +125,9 @@ class Graph:
             self.proc.kill()
             self.proc.wait(timeout=5.0)
         for node in (self.sim, self.probe):
-            self.executor.remove_node(node)
-            node.destroy_node()
+            if node is not None:
+                self.executor.remove_node(node)
+                node.destroy_node()
 
 
 @pytest.fixture
@@ -276,15 +283,129 @@ def test_unicycle_node_converges_and_follows(graph):
     assert g.stop() == 0
 
 
-def test_joint_node_follows_a_curve_in_joint_space(graph):
-    g = graph("joints", [0.3, -0.2], rate=100.0, odom="/j/state", cmd="/j/cmd", joint_names=["shoulder", "elbow"])
-    g.start("ellipse", "--robot", "joints", "--joints", "/j/state", "--joint-names", "shoulder,elbow",
-            "--cmd", "/j/cmd", "--kf", "3")
+TORUS_CURVE = """\
+version: 1
+type: formula
+name: the curve of Fig. 13 on the torus
+r:
+  q1: 2*s + 0.6*sin(2*s)
+  q2: pi + 1.9*sin(s) + 0.8*sin(2*s)
+s_range: [0, 2*pi]
+closed: true
+periods: [4*pi, 2*pi]
+"""
+
+
+def _torus_distance(q, s_dense):
+    """Eq. (61) by brute force: the distance of ``q`` to the nearest copy of Fig. 13's curve, over dense ``s``."""
+    r = np.stack([2 * s_dense + 0.6 * np.sin(2 * s_dense),
+                  math.pi + 1.9 * np.sin(s_dense) + 0.8 * np.sin(2 * s_dense)], axis=-1)
+    periods = np.array([4 * math.pi, 2 * math.pi])
+    d = q - r
+    d -= periods * np.round(d / periods)  # D_S of eq. (60), per coordinate
+    return float(np.sqrt(np.min(np.sum(d**2, axis=-1))))
+
+
+def test_joint_node_follows_a_curve_on_the_torus(graph, tmp_path):
+    """Sec. VI-E: joints on the torus (periods 4 pi, 2 pi). The arm starts near a copy of the curve shifted by
+    one period of q1, just before that copy's seam: it converges onto that copy (not the one at the origin)
+    and follows it across the seam, q1 winding on past 8 pi."""
+    path = tmp_path / "torus.yaml"
+    path.write_text(TORUS_CURVE)
+    s0 = 2 * math.pi - 0.3
+    q0 = [2 * s0 + 0.6 * math.sin(2 * s0) + 4 * math.pi + 0.1, math.pi + 1.9 * math.sin(s0) + 0.8 * math.sin(2 * s0)
+          - 0.1]
+    g = graph("joints", q0, rate=100.0, odom="/j/state", cmd="/j/cmd", joint_names=["shoulder", "elbow"])
+    g.start(str(path), "--robot", "joints", "--joints", "/j/state", "--joint-names", "shoulder,elbow",
+            "--cmd", "/j/cmd", "--vr", "2", "--kf", "3")
+    s_dense = np.linspace(0.0, 2 * math.pi, 200_001)
     st = wait_until(lambda: (s := g.state()) and s["D"] < 0.02 and s, 10.0)
     assert st, f"not on the curve: {g.state()}\n{g.text()}"
-    q = g.sim.state
-    assert abs((q[0] / 2.0) ** 2 + q[1] ** 2 - 1.0) < 0.1
-    assert _speed(g) == pytest.approx(1.0, abs=1e-6)
+    assert _torus_distance(g.sim.state, s_dense) < 0.05
+    assert _speed(g) == pytest.approx(2.0, abs=1e-6)
+    # across the seam of the shifted copy at q1 = 8 pi: s* wraps from near 2 pi to near 0, D stays small
+    st = wait_until(lambda: g.sim.state[0] > 8 * math.pi + 0.5 and g.state(), 5.0)
+    assert st, f"q1 did not wind past 8 pi: {g.sim.state.tolist()}\n{g.text()}"
+    assert st["s"] < 1.0 and st["D"] < 0.05
+    assert _torus_distance(g.sim.state, s_dense) < 0.05
+    assert g.stop() == 0
+
+
+def _latched_path(g: Graph, topic: str, timeout: float = 5.0):
+    """A late subscriber's ~/path (transient local): the message the node published before it subscribed."""
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    got = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    sub = g.probe.create_subscription(PathMsg, topic, got.append, qos)
+    try:
+        assert wait_until(lambda: got, timeout), "no ~/path for a late subscriber"
+        return got[-1]
+    finally:
+        g.probe.destroy_subscription(sub)
+
+
+def test_pose_input_stamped_commands_at_a_rate_and_the_path(graph):
+    """PoseStamped in at 100 Hz, TwistStamped out at --rate 20 Hz in --frame; ~/path for a late subscriber."""
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+
+    from curvefield import ArctanGain, VectorField
+    from curvefield.curves import letter
+
+    g = graph(None, None)
+    x = np.array([1.0, 2.0])
+    sent, cmds = [], []
+
+    def publish_pose():
+        msg = PoseStamped()
+        msg.header.frame_id = "world"
+        msg.pose.position.x, msg.pose.position.y = float(x[0]), float(x[1])
+        msg.pose.orientation.w = 1.0
+        pose_pub.publish(msg)
+        sent.append(time.monotonic())
+
+    pose_pub = g.probe.create_publisher(PoseStamped, "/p/pose", 10)
+    g.probe.create_subscription(TwistStamped, "/p/cmd", lambda m: cmds.append((time.monotonic(), m)), 10)
+    g.probe.create_timer(0.01, publish_pose)
+    g.start("letter:U", "--pose", "/p/pose", "--cmd", "/p/cmd", "--stamped", "--rate", "20", "--frame", "world",
+            "--vr", "0.7", "--kf", "1.5", ready=lambda: cmds)
+
+    # the rate, not one per message: over 1.5 s, ~30 commands while ~150 poses went out
+    time.sleep(0.3)
+    t0, n0, p0 = time.monotonic(), len(cmds), len(sent)
+    time.sleep(1.5)
+    n_cmd, n_pose = len(cmds) - n0, len(sent) - p0
+    assert 25 <= n_cmd <= 34, (n_cmd, n_pose)
+    assert n_pose > 3 * n_cmd
+    gaps = np.diff([t for t, _ in cmds[n0:]])
+    assert np.median(gaps) == pytest.approx(0.05, abs=0.01)
+    assert all(t >= t0 for t, _ in cmds[n0 + 1:])
+
+    # stamped, in the curve's frame, and the field's value at the pose (a static curve: |Psi| = v_r)
+    _, last = cmds[-1]
+    assert last.header.frame_id == "world"
+    assert last.header.stamp.sec > 1_000_000_000  # the node's clock: Unix time
+    v = np.array([last.twist.linear.x, last.twist.linear.y])
+    assert last.twist.linear.z == 0.0 and last.twist.angular.z == 0.0
+    curve = letter("U")
+    np.testing.assert_allclose(v, VectorField(curve, 0.7, ArctanGain(1.5))(x, 0.0), atol=1e-9)
+    assert np.linalg.norm(v) == pytest.approx(0.7, abs=1e-9)
+
+    # ~/path, published before this subscriber existed: the poses lie on the curve and go round it
+    path = _latched_path(g, f"/{NODE_NAME}/path")
+    assert path.header.frame_id == "world" and len(path.poses) >= 100
+    pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in path.poses])
+    assert not pts[:, 2].any()
+    dense = curve.evaluate(np.linspace(*curve.s_range, 400_001), 0.0)
+    nearest = cKDTree(dense).query(pts[:, :2])[0]
+    step = np.max(np.linalg.norm(np.diff(dense, axis=0), axis=-1))
+    assert nearest.max() < step  # on the curve, to the dense sampling's resolution
+    np.testing.assert_allclose(pts[0, :2], curve.evaluate(curve.s_range[0], 0.0), atol=1e-12)
+    np.testing.assert_allclose(pts[-1, :2], pts[0, :2], atol=1e-12)  # a closed curve's path closes
+    chords = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=-1)
+    length = float(np.sum(np.linalg.norm(np.diff(dense, axis=0), axis=-1)))
+    assert chords.max() < length / 50 and chords.sum() == pytest.approx(length, rel=1e-2)
     assert g.stop() == 0
 
 
@@ -300,4 +421,72 @@ def test_moving_curve_on_a_unix_clock(graph):
     assert st["t"] == pytest.approx(time.time() - t_origin, abs=0.5)
     time.sleep(1.0)
     assert g.state()["D"] < 0.1
+    assert g.stop() == 0
+
+
+def test_moving_curve_at_sim_time(graph):
+    """--use-sim-time: a /clock publisher drives the node. The clock held at 5000 s, then at 5030 s (origin
+    4900 s): the command is the saddle's field at the curve times 100 s and 130 s, whatever the wall clock
+    says; ~/path of the moving curve is the curve at that time; with the clock held and the input stopped,
+    the watchdog still sends its zero command (it runs on the steady clock)."""
+    from builtin_interfaces.msg import Time as TimeMsg
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+
+    from curvefield import ArctanGain, VectorField
+    from curvefield.curves import deforming_saddle
+
+    g = graph(None, None)
+    x = np.array([-4.8, -4.9, 4.3])
+    clock = {"t": 5000.0, "odom": True}
+    cmds = []
+    clock_pub = g.probe.create_publisher(Clock, "/clock", 10)
+    odom_pub = g.probe.create_publisher(Odometry, "/c/odom", 10)
+
+    def tick():
+        sec = int(clock["t"])
+        clock_pub.publish(Clock(clock=TimeMsg(sec=sec, nanosec=int(round((clock["t"] - sec) * 1e9)))))
+        if clock["odom"]:
+            msg = Odometry()
+            msg.header.frame_id = "odom"
+            msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = map(float, x)
+            odom_pub.publish(msg)
+
+    g.probe.create_subscription(Twist, "/c/cmd", lambda m: cmds.append((time.monotonic(), m)), 10)
+    g.probe.create_timer(0.01, tick)
+    g.start("deforming_saddle", "--vr", "2.1", "--kf", "1.8", "--use-sim-time", "--t-origin", "4900",
+            "--odom", "/c/odom", "--cmd", "/c/cmd", "--path-rate", "2", "--timeout", "0.3",
+            ready=lambda: (s := g.state()) and s["t"] == pytest.approx(100.0))
+    field = VectorField(deforming_saddle(), 2.1, ArctanGain(1.8))
+
+    def command_at(t_curve):
+        st = wait_until(lambda: (s := g.state()) and abs(s["t"] - t_curve) < 1e-9 and s, 5.0)
+        assert st, f"no command at curve time {t_curve}: {g.state()}\n{g.text()}"
+        time.sleep(0.1)  # the command of that state has arrived
+        m = cmds[-1][1]
+        return np.array([m.linear.x, m.linear.y, m.linear.z])
+
+    for t_sim in (5000.0, 5030.0):
+        clock["t"] = t_sim
+        np.testing.assert_allclose(command_at(t_sim - 4900.0), field(x, t_sim - 4900.0), atol=1e-9)
+
+    # ~/path of the moving curve, republished on the sim clock: the saddle at curve time 130 s
+    curve = deforming_saddle()
+    want = curve.evaluate(np.linspace(*curve.s_range, 2001), 130.0)
+
+    def on_curve_at_130():
+        path = _latched_path(g, f"/{NODE_NAME}/path")
+        pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in path.poses])
+        return cKDTree(want).query(pts)[0].max() < 0.05
+
+    assert wait_until(on_curve_at_130, 5.0, step=0.2), "~/path is not the saddle at curve time 130 s"
+
+    # the clock held, the input stopped: one zero command after --timeout
+    clock["odom"] = False
+    time.sleep(0.05)
+    n0 = len(cmds)
+    time.sleep(1.0)
+    late = [m for _, m in cmds[n0:]]
+    assert len(late) == 1 and (late[0].linear.x, late[0].linear.y, late[0].linear.z) == (0.0, 0.0, 0.0), late
     assert g.stop() == 0

@@ -19,6 +19,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -116,7 +117,10 @@ class GuidanceNode(Node):
         self._publish_path()
         if not config.curve.is_static:
             self.create_timer(1.0 / config.path_rate, self._publish_path)
-        self.create_timer(min(config.timeout / 5.0, 0.05), self._watchdog)
+        # The watchdog runs on the steady clock: with use_sim_time a ROS-time timer stops with /clock, and a
+        # stopped simulator must not leave the last command standing
+        self.create_timer(min(config.timeout / 5.0, 0.05), self._watchdog,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         if config.rate is not None:
             self.create_timer(1.0 / config.rate, self._on_rate)
         msg_type, handler = {"odom": (Odometry, self._on_odom), "pose": (PoseStamped, self._on_pose),
@@ -241,6 +245,9 @@ class GuidanceNode(Node):
         if cfg.robot == "unicycle":
             position = np.array(lookahead_point(position[0], position[1], theta, cfg.lookahead))
         t = self._now()
+        if t == 0.0 and self.config.use_sim_time:  # ROS time 0: no /clock message yet, no time to command at
+            self._reject("clock", "use_sim_time and no /clock message yet")
+            return
         try:
             try:
                 psi = self._guide.command(position, t)
