@@ -6,6 +6,7 @@ ratios against a baseline run in the same process, never from timed tests).
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 
@@ -17,7 +18,8 @@ from curvefield.cli import main
 
 CASES = ("letter_batch", "letter_single", "letter_batch_kdtree", "letter_single_kdtree", "saddle_batch",
          "saddle_single", "user_saddle_batch", "user_saddle_single", "formula_saddle_batch", "formula_saddle_single",
-         "sampled_ratio", "memory", "first_call", "first_call_cold", "import")
+         "sampled_ratio", "memory", "first_call", "first_call_cold", "import", "ros2_latency_p50", "ros2_latency_p99")
+ROS2_CASES = ("ros2_latency_p50", "ros2_latency_p99")
 NOT_QUICK = ("first_call_cold",)  # a cold compile: measured by the full run only
 FIELD_CASES = ("letter_batch", "letter_single", "saddle_batch", "saddle_single", "user_saddle_batch",
                "user_saddle_single", "formula_saddle_batch", "formula_saddle_single")
@@ -51,6 +53,9 @@ def test_quick_run_writes_every_case_with_finite_numbers(quick):
     assert [c["id"] for c in res["cases"]] == list(CASES)
     for c in res["cases"]:
         assert c["error"] is None, c
+        if c["id"] in ROS2_CASES and importlib.util.find_spec("rclpy") is None:
+            assert c["ours"] is None and "not available" in c["note"]
+            continue
         if c["id"] in NOT_QUICK:
             assert c["ours"] is None and c["passed"] is None and "--quick" in c["note"]
             assert "not measured" in res["table"]
@@ -111,6 +116,21 @@ def test_closest_point_is_never_farther_than_the_nearest_sample(quick):
     _, res = quick
     for key in ("letter_vs_baseline", "saddle_vs_baseline", "user_saddle_vs_baseline", "formula_saddle_vs_baseline"):
         assert res["checks"][key]["distance_beyond_nearest_sample"] <= 1e-9, key
+
+
+def test_ros2_latency_rows_are_the_node_log_of_a_loopback_run(quick):
+    """The two rows come from one run of the node: its logged percentiles, p50 <= p99, every pose answered."""
+    _, res = quick
+    by_id = {c["id"]: c for c in res["cases"]}
+    p50, p99 = by_id["ros2_latency_p50"], by_id["ros2_latency_p99"]
+    if importlib.util.find_spec("rclpy") is None:
+        pytest.skip("the ros2 extra is not installed")
+    got = p50["extra"]
+    assert got["available"] is True and got["command"].startswith("curvefield ros2 letter:U")
+    assert p50["ours"] == got["node"]["p50_ms"] and p99["ours"] == got["node"]["p99_ms"]
+    assert 0.0 < p50["ours"] <= p99["ours"] <= got["node"]["max_ms"]
+    assert got["sent"] == 300 and got["node"]["n"] <= got["answered"] <= got["sent"] + 1  # + the zero at exit
+    assert (p50["target"], p99["target"]) == (0.3, 2.0)
 
 
 def _fake_result(cases):

@@ -30,6 +30,11 @@ they are.
 The memory, first-call and import cases run in fresh subprocesses of the same Python
 (``sys.executable``) with the same environment, so ``CURVEFIELD_NO_COMPILED=1``
 benchmarks the numpy path throughout.
+
+The ROS 2 latency rows (``ros2_latency_p50``, ``ros2_latency_p99``) start the guidance
+node by its command, ``curvefield ros2 letter:U``, and a publisher of Odometry in
+subprocesses on a loopback-only graph (:mod:`curvefield.integrations.ros2.latency`);
+without rclpy they say "not available".
 """
 
 from __future__ import annotations
@@ -144,6 +149,8 @@ LETTER_BATCH_RATIO = 2.0
 LETTER_BATCH_MOONSHOT = 1.5
 LETTER_SINGLE_RATIO = 0.3
 
+ROS2_RATE = 250.0  # Hz: the Odometry stream of the latency rows (a fast odometry; the node keeps up on 2 cores)
+
 SADDLE = dict(c1=5.0, c2=5.0, c3=3.5, omega1=0.05, omega2=0.025, h0=7.0)  # eq. (55), Sec. VI-C2
 SADDLE_T = 10.0  # s, the time at which the saddle cases are evaluated
 
@@ -227,13 +234,14 @@ class Sizes:
     memory_points: int = 1_000_000
     first_call_runs: int = 4  # the first warms the cache; the median of the others is reported
     import_runs: int = 3
+    ros2_messages: int = 5000  # Odometry messages to the guidance node (the latency rows)
     repeats: int = 5
 
 
 FULL = Sizes()
 QUICK = Sizes(letter_batch=10_000, letter_single=50, saddle_batch=1000, saddle_single=30, user_batch=1000,
               user_single=20, baseline=3, peer=20, sampled_batch=500, sampled_single=10, memory_points=100_000,
-              first_call_runs=2, import_runs=3, repeats=3)
+              first_call_runs=2, import_runs=3, ros2_messages=300, repeats=3)
 
 
 @dataclass
@@ -673,6 +681,9 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         Row("first_call_cold", "import curvefield + first field call (letter U), empty numba cache (every kernel "
             "compiled)", "seconds", 10.0),
         Row("import", "import curvefield", "seconds", 0.5),
+        Row("ros2_latency_p50", f"ROS 2 guidance node (letter U), {_sci(sz.ros2_messages)} Odometry messages at "
+            f"{ROS2_RATE:.0f} Hz on a loopback graph: receive -> publish, median", "ms", 0.3),
+        Row("ros2_latency_p99", "the same, 99th percentile", "ms", 2.0),
     )}
     r_formula = saddle_formula(**SADDLE)[0]
 
@@ -800,6 +811,30 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         r.note = f"fresh subprocesses, median of {len(runs)}: {', '.join(f'{v:.3f}' for v in runs)} s"
         r.extra = dict(runs=runs)
 
+    # 11: the ROS 2 node's receive -> publish latency, on a real loopback graph (subprocesses).
+    def ros2_case():
+        import importlib.util
+
+        rows = (R["ros2_latency_p50"], R["ros2_latency_p99"])
+        if importlib.util.find_spec("rclpy") is None:
+            for r in rows:
+                r.note = "not available: ROS 2's Python client is not installed (pip install 'curvefield[ros2]')"
+                r.extra = dict(available=False)
+            return
+        got = json.loads(_child("from curvefield.integrations.ros2.latency import main; main()",
+                                sz.ros2_messages, ROS2_RATE))
+        node, trip = got["node"], got["round_trip_ms"]
+        note = (f"`{got['command']}` in a subprocess, fed by a publisher process at {got['rate_hz']:.0f} Hz, loopback "
+                f"profile, random ROS_DOMAIN_ID; the node's own log at exit (perf_counter from the subscription "
+                f"callback's entry to the command's publish returning) over {node['n']} commands: p90 "
+                f"{node['p90_ms']:.3f} ms, max {node['max_ms']:.3f} ms; {got['answered']} of {got['sent']} poses "
+                f"answered; " + (f"round trip publisher -> node -> publisher p50 {trip['p50']:.3f} ms, p99 "
+                                 f"{trip['p99']:.3f} ms" if trip else
+                                 f"{got['dropped']} poses dropped by the node's queue: no round trip"))
+        for r, key in zip(rows, ("p50_ms", "p99_ms"), strict=True):
+            r.ours, r.n, r.note = node[key], node["n"], note
+            r.extra = dict(got, available=True)
+
     for label, fn, ids in (
         ("letter U (batch, one per call, cKDTree, baseline, UAIBot)", letter_case,
          ("letter_batch", "letter_single", "letter_batch_kdtree", "letter_single_kdtree")),
@@ -811,6 +846,7 @@ def run(quick: bool = False, repeats: int | None = None, progress=None) -> dict:
         ("first call after import (subprocesses)", first_case, ("first_call",)),
         ("first call on an empty cache (subprocess)", cold_case, ("first_call_cold",)),
         ("import curvefield (subprocesses)", import_case, ("import",)),
+        ("ROS 2 node latency (subprocesses, loopback graph)", ros2_case, ("ros2_latency_p50", "ros2_latency_p99")),
     ):
         _guard(label, fn, [R[i] for i in ids], errors, progress)
 
@@ -854,7 +890,7 @@ def _mark(r: dict) -> str:
     if r["error"]:
         return "ERROR"
     if r["ours"] is None:
-        return "not measured"
+        return "not available" if r.get("extra", {}).get("available") is False else "not measured"
     mark = "PASS" if r["passed"] else "FAIL"
     if not r.get("judged", True):
         return f"({mark}, info)"
