@@ -259,9 +259,11 @@ def test_holonomic_node_follows_and_is_safe(graph):
     assert _speed(g) == 0.0
     assert "latency receive->publish over" in g.text() and "p99" in g.text()
 
-    # restart mid-run, warm cache: commands again within seconds. The target is 2 s; a start is
-    # ~0.8 s of imports and rclpy, ~1.3 s of loading the cached numba kernels (the field's first
-    # call), so on a loaded 2-core machine it reads 2-3 s: the bound here is the one that holds there
+    # restart mid-run, warm cache: commands again within seconds. The target is 2 s. Measured on this
+    # 2-core machine: ~0.5 s of imports (curvefield, rclpy, the messages), ~1.2 s of Guidance's warm-up
+    # (importing numba and loading the cached kernels; the subscription is matched by DDS meanwhile),
+    # then discovery and the first pose: 2.9-3.1 s under a load of 2-3 from other processes, so the
+    # bound here is the one that holds there
     seconds = g.start(*args)
     assert seconds < RESTART, f"{seconds:.2f} s to the first command after a restart"
     assert g.stop(signal.SIGINT) == 0

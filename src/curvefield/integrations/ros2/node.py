@@ -101,8 +101,13 @@ class GuidanceNode(Node):
         self._cmd_pub = self.create_publisher(cmd_type, config.cmd, reliable)
         self._state_pub = self.create_publisher(Float64MultiArray, "~/state", reliable)
         self._path_pub = self.create_publisher(Path, "~/path", latched)
-        # Compile (or load the cached kernels) after the publishers exist, so that DDS discovery
-        # runs meanwhile, and before any subscription: no compile stall at the first message
+        # The subscription exists before the kernels are loaded (~1.2 s from numba's cache), so that
+        # DDS matches it with the robot's publisher meanwhile: a restart commands as soon as the
+        # warm-up ends. No message is handled before then: callbacks run only once run() spins,
+        # after this constructor, so the first message never waits for a compile
+        msg_type, handler = {"odom": (Odometry, self._on_odom), "pose": (PoseStamped, self._on_pose),
+                             "joints": (JointState, self._on_joints)}[config.source]
+        self.create_subscription(msg_type, config.topic, handler, reliable)
         self._settings = config
         self._guide, self._tube = self._build(config)
         self._declare_parameters()
@@ -123,9 +128,6 @@ class GuidanceNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         if config.rate is not None:
             self.create_timer(1.0 / config.rate, self._on_rate)
-        msg_type, handler = {"odom": (Odometry, self._on_odom), "pose": (PoseStamped, self._on_pose),
-                             "joints": (JointState, self._on_joints)}[config.source]
-        self.create_subscription(msg_type, config.topic, handler, reliable)
         self.get_logger().info(f"ready: {config.source} on {config.topic} -> {config.robot} command on "
                                f"{config.cmd}; t_origin = {self._t_origin:.9f}")
 
