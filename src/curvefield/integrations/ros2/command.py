@@ -7,8 +7,9 @@ arguments are known to be good, and says which extra to install when rclpy is mi
 from __future__ import annotations
 
 import argparse
-import math
 import sys
+
+from ...commands import _float, _nonnegative, _positive
 
 __all__ = ["HELP", "EXAMPLES", "add_ros2_arguments", "config_from_args", "run_ros2"]
 
@@ -36,36 +37,8 @@ examples:
 _ROBOTS = ("holonomic", "unicycle", "joints")
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return v
-
-
-def _nonnegative(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
-
-
 def _origin(text: str) -> float | None:
-    if text == "now":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'now' or a clock time in seconds, got {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite clock time, got {text!r}")
-    return v
+    return None if text == "now" else _float(text)
 
 
 def _names(text: str) -> tuple[str, ...]:
