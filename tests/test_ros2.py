@@ -55,11 +55,13 @@ def ros_env():
     saved = {k: os.environ.get(k) for k in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")}
     for k in saved:
         os.environ[k] = env[k]  # read when this process's participant is created
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
 
     context = rclpy.context.Context()
     rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    executor = MultiThreadedExecutor(num_threads=2, context=context)
+    # One thread: rclpy's multi-threaded executor let the simulator's and the probe's callbacks stall
+    # for 0.3-0.8 s at a time on 2 cores (the robot then lagged its commands)
+    executor = SingleThreadedExecutor(context=context)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield env, context, executor
