@@ -22,6 +22,18 @@ CORE_MODULES = {
 }
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Every kernel the package ships, compiled once before the first test (``curvefield
+    compile``: ~40 s on an empty cache, milliseconds on a warm one). Tests that start
+    processes (the CLI, reproduce's workers, Dask workers, ROS 2 nodes) then load them from
+    the cache instead of compiling the same kernels side by side."""
+    from curvefield import _compiled, precompile
+
+    if _compiled.available():
+        precompile.compile_all()
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in CORE_MODULES:

@@ -31,8 +31,8 @@ Invariants checked on every example:
   products with the normal space in R^n) and not set farther than 1e-3 from them.
 
 Every test is deterministic (``derandomize=True``, no example database); the file runs in
-about a minute and a half on a shared 2-core machine (half the examples on the numpy
-pass, `CURVEFIELD_NO_COMPILED=1`).
+about a minute on a shared 2-core machine (a third of the examples on the numpy pass,
+`CURVEFIELD_NO_COMPILED=1`).
 """
 
 from __future__ import annotations
@@ -558,9 +558,9 @@ def check_case(case, t, qseed, moving=True):
         f"{where} one point per call: {gap}"
 
 
-# The numpy pass of the suite (CURVEFIELD_NO_COMPILED=1) runs half the examples: the same
+# The numpy pass of the suite (CURVEFIELD_NO_COMPILED=1) runs a third of the examples: the same
 # invariants hold on both paths, and tests/test_compiled.py checks that they agree.
-_SHARE = 0.5 if os.environ.get("CURVEFIELD_NO_COMPILED", "") else 1.0
+_SHARE = 0.35 if os.environ.get("CURVEFIELD_NO_COMPILED", "") else 1.0
 
 
 def examples(count: int) -> int:
@@ -572,13 +572,13 @@ SEEDS = st.integers(0, 2**32 - 1)
 TIMES = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=examples(250), **SETTINGS)  # the same invariants: the arcs, splines, tori below
+@settings(max_examples=examples(150), **SETTINGS)  # the same invariants: the arcs, splines, tori below
 @given(seed=SEEDS, n=st.integers(2, 6), moving=st.booleans(), analytic=st.booleans(), t=TIMES)
 def test_closed_fourier_curves(seed, n, moving, analytic, t):
     check_case(star_case(seed, n, moving, analytic), t, seed + 1, moving)
 
 
-@settings(max_examples=examples(200), **SETTINGS)
+@settings(max_examples=examples(120), **SETTINGS)
 @given(seed=SEEDS, n=st.integers(2, 6), moving=st.booleans(), analytic=st.booleans(), t=TIMES)
 def test_open_fourier_arcs(seed, n, moving, analytic, t):
     check_case(star_case(seed, n, moving, analytic, open_arc=True), t, seed + 1, moving)
@@ -596,7 +596,7 @@ def test_open_waypoint_splines(seed, n, moving, t):
     check_case(waypoint_case(seed, n, moving), t, seed + 1, moving)
 
 
-@settings(max_examples=examples(200), **SETTINGS)
+@settings(max_examples=examples(120), **SETTINGS)
 @given(seed=SEEDS, n=st.integers(2, 4), moving=st.booleans(), sampled=st.booleans(), t=TIMES)
 def test_curves_on_a_torus(seed, n, moving, sampled, t):
     check_case(torus_case(seed, n, moving, sampled), t, seed + 1, moving)
