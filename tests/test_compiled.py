@@ -18,6 +18,7 @@ import contextlib
 import pathlib
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -576,7 +577,7 @@ def test_one_point_call_follows_the_fields_settings_and_checks_its_input():
 def test_rows_cover_the_batch_once_and_or_the_statuses():
     """run_rows: every row in exactly one run, runs of consecutive rows, statuses OR'd."""
     seen = []
-    lock = __import__("threading").Lock()
+    lock = threading.Lock()
 
     def fn(tag, lo, hi):
         with lock:
