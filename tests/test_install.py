@@ -4,7 +4,10 @@ The package is copied into a folder its user cannot write (a site-packages owned
 root): numba then keeps the compiled kernels in the user's cache
 (``$XDG_CACHE_HOME/numba``), and a second process loads them instead of compiling.
 Run as root (CI containers), the processes run as ``nobody``, for whom the copy is
-read-only; otherwise the copy's permissions are taken away.
+read-only, where ``nobody`` can use this interpreter and its packages; where it cannot
+(a checkout in a private folder) root cannot be kept from writing by permissions, so each
+``__pycache__`` of the copy is made a plain file: numba then cannot cache next to the
+sources either. Not as root, the copy's write permissions are taken away.
 """
 
 from __future__ import annotations
@@ -40,13 +43,27 @@ NOBODY = 65534
 
 
 def _as_user():
-    """The command prefix that runs a process as a user who cannot write the copy."""
+    """The command prefix that runs a process as a user who cannot write the copy: ``nobody``
+    when root can switch to it and it can import this interpreter's packages, else none."""
     if os.geteuid() != 0:
         return []
     setpriv = shutil.which("setpriv")
     if setpriv is None:
-        pytest.skip("running as root without setpriv: cannot make the install read-only")
-    return [setpriv, f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups"]
+        return []
+    prefix = [setpriv, f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups"]
+    probe = subprocess.run([*prefix, sys.executable, "-c", "import numpy, numba, scipy"], capture_output=True,
+                           timeout=120, cwd="/")
+    return prefix if probe.returncode == 0 else []
+
+
+def _block_writes(site):
+    """Keep every process from writing next to the copy's sources: no write permission, and
+    (for root, whom permissions do not stop) each ``__pycache__`` a plain file."""
+    for p in [site, *site.rglob("*")]:
+        if p.is_dir() and os.geteuid() == 0:
+            (p / "__pycache__").write_text("a read-only install\n")
+    for p in [site, *site.rglob("*")]:
+        p.chmod(p.stat().st_mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
 
 
 def _run(prefix, site, cache, env_extra=None):
@@ -59,8 +76,6 @@ def _run(prefix, site, cache, env_extra=None):
 
 
 def test_read_only_install_caches_in_the_user_directory():
-    if not os.access(sys.executable, os.X_OK):
-        pytest.skip("the interpreter is not executable by another user")
     prefix = _as_user()
     root = pathlib.Path(tempfile.mkdtemp(prefix="curvefield-ro-"))
     try:
@@ -71,9 +86,8 @@ def test_read_only_install_caches_in_the_user_directory():
         cache = root / "cache"
         cache.mkdir()
         cache.chmod(0o777)
-        if not prefix:  # not root: take the write permission away
-            for p in [site, *site.rglob("*")]:
-                p.chmod(p.stat().st_mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
+        if not prefix:  # no other user: the writes are blocked for this one
+            _block_writes(site)
         first, err1 = _run(prefix, site, cache)
         second, err2 = _run(prefix, site, cache)
         assert first["file"].startswith(str(site))  # the copy, not the working tree
@@ -81,7 +95,7 @@ def test_read_only_install_caches_in_the_user_directory():
         assert second["compiles"] == 0, "the second process compiled again"
         assert "compiling" not in err2
         assert second["psi"] == first["psi"]
-        assert not list(site.rglob("*.nbi")), "numba wrote into the read-only install"
+        assert not list(site.rglob("*.nbi")) and not list(site.rglob("*.nbc")), "numba wrote into the install"
         assert list((cache / "numba").rglob("*.nbi")), "no cache in the user's directory"
     finally:
         if not prefix:
